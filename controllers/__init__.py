@@ -1,0 +1,1 @@
+"""Model-based controllers and estimators: pseudospectral solver, receding horizon, filters."""

@@ -1,0 +1,91 @@
+"""Measurement models shared by every plant: noise, bias, sample rate, one random stream each.
+
+A :class:`SensorSuite` is a list of :class:`Sensor` specifications. ``reset(seed_sequence)``
+spawns one independent generator per sensor (``np.random.SeedSequence.spawn``), so switching a
+sensor's noise off, or adding a sensor at the end, never changes what the other sensors draw.
+Sensors with a rate below the environment's step rate hold their last sample in between.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Sensor", "SensorSuite"]
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """One sensor channel group.
+
+    Parameters
+    ----------
+    name : str
+        Key of the true value this sensor reads in the dict given to :meth:`SensorSuite.measure`.
+    size : int
+        Number of components.
+    noise_std : float or array of shape (size,)
+        Standard deviation of additive white Gaussian noise.
+    bias : float or array of shape (size,)
+        Constant additive bias.
+    rate_hz : float or None
+        Sample rate; None samples at every call of :meth:`SensorSuite.measure`.
+    """
+
+    name: str
+    size: int = 1
+    noise_std: float | tuple = 0.0
+    bias: float | tuple = 0.0
+    rate_hz: float | None = None
+
+    def __post_init__(self):
+        if self.size < 1:
+            raise ValueError(f"sensor {self.name!r}: size must be >= 1, got {self.size}")
+        std = np.broadcast_to(np.asarray(self.noise_std, dtype=float), (self.size,))
+        if not np.all(np.isfinite(std)) or np.any(std < 0):
+            raise ValueError(f"sensor {self.name!r}: noise_std must be finite and >= 0")
+        if self.rate_hz is not None and not self.rate_hz > 0:
+            raise ValueError(f"sensor {self.name!r}: rate_hz must be > 0, got {self.rate_hz}")
+
+
+class SensorSuite:
+    """A set of sensors read together.
+
+    ``measure(truth, t)`` returns the concatenated measurement vector in the order of the
+    sensors, and ``fresh`` tells which sensors produced a new sample at this call.
+    """
+
+    def __init__(self, sensors):
+        self.sensors = tuple(sensors)
+        names = [s.name for s in self.sensors]
+        if len(set(names)) != len(names):
+            raise ValueError(f"sensor names must be unique, got {names}")
+        self.size = sum(s.size for s in self.sensors)
+        self._std = [np.broadcast_to(np.asarray(s.noise_std, float), (s.size,)) for s in sensors]
+        self._bias = [np.broadcast_to(np.asarray(s.bias, float), (s.size,)) for s in sensors]
+        self._rngs = None
+        self._held = None
+        self._next_sample_t = None
+        self.fresh = np.zeros(len(self.sensors), dtype=bool)
+
+    def reset(self, seed_sequence: np.random.SeedSequence):
+        """Spawn one generator per sensor and forget held samples."""
+        self._rngs = [np.random.default_rng(s) for s in seed_sequence.spawn(len(self.sensors))]
+        self._held = [None] * len(self.sensors)
+        self._next_sample_t = [-np.inf] * len(self.sensors)
+
+    def measure(self, truth: dict, t: float) -> np.ndarray:
+        """Sample every sensor due at time ``t`` (seconds or the plant's time unit)."""
+        if self._rngs is None:
+            raise RuntimeError("SensorSuite.measure called before reset")
+        out = []
+        for i, sensor in enumerate(self.sensors):
+            due = t >= self._next_sample_t[i] - 1e-12
+            self.fresh[i] = due
+            if due:
+                true = np.broadcast_to(np.asarray(truth[sensor.name], float), (sensor.size,))
+                noise = self._std[i] * self._rngs[i].standard_normal(sensor.size)
+                self._held[i] = true + self._bias[i] + noise
+                if sensor.rate_hz is not None:
+                    self._next_sample_t[i] = max(self._next_sample_t[i], t) + 1.0 / sensor.rate_hz
+            out.append(self._held[i])
+        return np.concatenate(out)

@@ -1,1 +1,1 @@
-"""Reinforcement-learning agents (stable-baselines3): training library, configs, pretrained models."""
+"""Reinforcement-learning agents (stable-baselines3): training, configs, pretrained models."""

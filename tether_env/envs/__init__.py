@@ -1,0 +1,1 @@
+"""Gymnasium environment classes: they compose physics, sensors, faults and reward."""

@@ -1,0 +1,1 @@
+"""Outside reference implementations used as benchmark peers (optional dependencies)."""

@@ -1,0 +1,105 @@
+"""Jacobi-Gauss-Lobatto nodes, barycentric interpolation, differentiation and quadrature.
+
+Everything here is independent of any plant or optimal control problem.
+
+The N+1 Jacobi-Gauss-Lobatto (JGL) nodes on [-1, 1] are -1, +1 and the N-1 zeros of
+d/dx P_N^(alpha,beta), i.e. of P_{N-1}^(alpha+1, beta+1). The differentiation matrix is built in
+barycentric form (Williams' printed eq. 15 is garbled; the barycentric construction is exact for
+any node set), and the quadrature weights are the integrals of the Lagrange basis polynomials,
+which is what a cost integral of nodal values needs for every alpha, beta (the Jacobi-weighted
+Gauss-Lobatto weights would integrate the integrand times (1-s)^alpha (1+s)^beta instead).
+"""
+
+from functools import lru_cache
+
+import numpy as np
+from scipy import special
+
+__all__ = [
+    "jgl_nodes",
+    "barycentric_weights",
+    "differentiation_matrix",
+    "quadrature_weights",
+    "interpolation_matrix",
+    "interpolate",
+]
+
+
+def _check_degree_and_parameters(degree, alpha, beta):
+    if int(degree) != degree or degree < 2:
+        raise ValueError(f"degree must be an integer >= 2, got {degree!r}")
+    for name, value in (("alpha", alpha), ("beta", beta)):
+        if not np.isfinite(value) or value <= -1.0:
+            raise ValueError(f"{name} must be a finite number > -1, got {value!r}")
+
+
+@lru_cache(maxsize=64)
+def _cached_nodes(degree, alpha, beta):
+    interior, _ = special.roots_jacobi(degree - 1, alpha + 1.0, beta + 1.0)
+    # One Newton polish on P_{N-1}^(a+1,b+1): scipy's roots carry ~1e-13 error at large N.
+    n, a, b = degree - 1, alpha + 1.0, beta + 1.0
+    value = special.eval_jacobi(n, a, b, interior)
+    slope = 0.5 * (n + a + b + 1.0) * special.eval_jacobi(n - 1, a + 1.0, b + 1.0, interior)
+    interior = np.sort(interior - value / slope)
+    nodes = np.concatenate(([-1.0], interior, [1.0]))
+    nodes.setflags(write=False)
+    return nodes
+
+
+def jgl_nodes(degree: int, alpha: float = 0.0, beta: float = 0.0) -> np.ndarray:
+    """The ``degree + 1`` Jacobi-Gauss-Lobatto nodes in ascending order, from -1 to 1."""
+    _check_degree_and_parameters(degree, alpha, beta)
+    return _cached_nodes(int(degree), float(alpha), float(beta))
+
+
+def barycentric_weights(nodes: np.ndarray) -> np.ndarray:
+    """Barycentric weights w_j = 1 / prod_{k != j} (x_j - x_k), scaled to max |w| = 1."""
+    nodes = np.asarray(nodes, dtype=float)
+    diff = nodes[:, None] - nodes[None, :]
+    np.fill_diagonal(diff, 1.0)
+    # Sum logs rather than multiply: the raw products under/overflow for large degree.
+    log_magnitude = -np.sum(np.log(np.abs(diff)), axis=1)
+    sign = np.prod(np.sign(diff), axis=1)
+    return sign * np.exp(log_magnitude - log_magnitude.max())
+
+
+def differentiation_matrix(nodes: np.ndarray) -> np.ndarray:
+    """Matrix D with (D v)_i = p'(x_i) for the interpolating polynomial p of the values v."""
+    nodes = np.asarray(nodes, dtype=float)
+    w = barycentric_weights(nodes)
+    diff = nodes[:, None] - nodes[None, :]
+    np.fill_diagonal(diff, 1.0)
+    d = (w[None, :] / w[:, None]) / diff
+    np.fill_diagonal(d, 0.0)
+    # Negative row sum: D applied to a constant is exactly zero, which also reduces rounding.
+    np.fill_diagonal(d, -d.sum(axis=1))
+    return d
+
+
+def interpolation_matrix(nodes: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Matrix L with L[i, j] = ell_j(s_i), the Lagrange basis at the points s."""
+    nodes = np.asarray(nodes, dtype=float)
+    s = np.atleast_1d(np.asarray(s, dtype=float))
+    w = barycentric_weights(nodes)
+    diff = s[:, None] - nodes[None, :]
+    exact = diff == 0.0
+    diff[exact] = 1.0
+    terms = w[None, :] / diff
+    matrix = terms / terms.sum(axis=1, keepdims=True)
+    rows = exact.any(axis=1)
+    matrix[rows] = exact[rows].astype(float)
+    return matrix
+
+
+def interpolate(nodes: np.ndarray, values: np.ndarray, s) -> np.ndarray:
+    """Evaluate the interpolating polynomial of nodal ``values`` (K, ...) at the points ``s``."""
+    values = np.asarray(values)
+    matrix = interpolation_matrix(nodes, s)
+    return np.tensordot(matrix, values, axes=(1, 0))
+
+
+def quadrature_weights(nodes: np.ndarray) -> np.ndarray:
+    """Weights q_j = integral over [-1, 1] of ell_j, exact for polynomials of degree <= N."""
+    nodes = np.asarray(nodes, dtype=float)
+    gauss_points, gauss_weights = special.roots_legendre(len(nodes) // 2 + 1)
+    return gauss_weights @ interpolation_matrix(nodes, gauss_points)

@@ -1,0 +1,385 @@
+"""Quasi-linearization and Newton's method on the pseudospectral collocation of the optimality
+conditions (Williams, eqs. 10-27).
+
+Every iteration linearises the dynamics about the current trajectory, collocates the state and
+costate equations at the Jacobi-Gauss-Lobatto nodes, replaces the state rows at the first node by
+the initial condition and the costate rows at the last node by the terminal condition, and solves
+one dense linear system for all nodal states and costates. The control follows from the
+stationarity condition node by node.
+
+``method="ql"`` is the paper's iteration: the costate equation keeps A^T lambda but drops the
+curvature sum_i lambda_i Hess f_i, so it converges linearly. ``method="newton"`` keeps that term,
+which makes the iteration Newton's method on the same collocation equations (quadratic
+convergence; it also converges where the paper's iteration fails, e.g. Table 1 at N = 20).
+"""
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from numpy.polynomial import legendre
+
+from controllers.pseudospectral.linear import ReusedLUSolver, SingularMatrixError
+from controllers.pseudospectral.nodes import (
+    differentiation_matrix,
+    interpolation_matrix,
+    jgl_nodes,
+    quadrature_weights,
+)
+from controllers.pseudospectral.problem import OptimalControlProblem
+
+__all__ = ["OCPResult", "solve_ocp", "STATUS_MESSAGES"]
+
+STATUS_MESSAGES = {
+    0: "converged: the change of the nodal states fell below tol",
+    1: "iteration limit reached before convergence",
+    2: "non-finite values (NaN or overflow) in the iteration",
+    3: "diverging: the step norm grew without bound",
+    4: "unresolved: the highest Legendre coefficients are not small (a spurious fixed point)",
+    5: "singular linear system",
+    6: "control Hessian of the Hamiltonian not positive definite (Newton step undefined)",
+}
+
+# A converged step that is this much larger than the smallest one seen is diverging.
+_DIVERGENCE_GROWTH = 1e6
+
+
+@dataclass(repr=False)
+class OCPResult:
+    """Solution of :func:`solve_ocp`, in the manner of scipy's ``solve_bvp`` result.
+
+    Attributes
+    ----------
+    t : ndarray (K,)
+        Collocation times t0 + T (s + 1) / 2 at the JGL nodes s.
+    x, u, lam : ndarray (K, n), (K, m), (K, n)
+        Nodal states, controls and costates.
+    cost : float
+        J of the nodal solution (quadrature with the integrals of the Lagrange basis).
+    iterations : int
+        Linear systems solved.
+    step_norms : ndarray
+        L2 norm of the change of the nodal states at each iteration.
+    success : bool
+    status : int
+        Key of :data:`STATUS_MESSAGES`.
+    message : str
+    tail_ratio : float or None
+        Largest ratio, over states and controls, of the three highest Legendre coefficients to
+        the largest one (computed for converged iterations): a resolution diagnostic.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    lam: np.ndarray
+    cost: float
+    iterations: int
+    step_norms: np.ndarray
+    success: bool
+    status: int
+    message: str
+    nodes: np.ndarray = field(repr=False)
+    linear_solver: ReusedLUSolver = field(repr=False)
+    tail_ratio: float | None = None
+
+    @property
+    def t0(self) -> float:
+        return float(self.t[0])
+
+    @property
+    def horizon(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def _node_coordinate(self, t):
+        return 2.0 * (np.asarray(t, dtype=float) - self.t[0]) / self.horizon - 1.0
+
+    def interpolate(self, t, *, costate=False):
+        """States and controls (and costates if asked) interpolated at times ``t``.
+
+        Returns ``(x, u)`` or ``(x, u, lam)`` with a leading axis of len(t) (none for a scalar
+        t). Times outside [t0, t0 + T] are clamped to the horizon: a polynomial extrapolates badly.
+        """
+        scalar = np.ndim(t) == 0
+        s = np.clip(self._node_coordinate(np.atleast_1d(t)), -1.0, 1.0)
+        basis = interpolation_matrix(self.nodes, s)
+        out = [basis @ self.x, basis @ self.u] + ([basis @ self.lam] if costate else [])
+        return tuple(v[0] for v in out) if scalar else tuple(out)
+
+    def __repr__(self):
+        return (
+            f"OCPResult(success={self.success}, status={self.status}, message={self.message!r}, "
+            f"cost={self.cost:.10g}, iterations={self.iterations}, degree={len(self.t) - 1})"
+        )
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """Everything about the discretisation that does not depend on the iterate."""
+
+    nodes: np.ndarray
+    diff: np.ndarray  # (2 / T) D
+    weights: np.ndarray  # (T / 2) * integrals of the Lagrange basis
+    base: np.ndarray  # the collocation matrix without the model terms
+    xx: np.ndarray  # flat indices of the n x n diagonal blocks of the state-state quarter
+    to_legendre: np.ndarray  # nodal values -> Legendre coefficients
+
+
+@lru_cache(maxsize=32)
+def _grid(degree, alpha, beta, horizon, n):
+    nodes = jgl_nodes(degree, alpha, beta)
+    k = degree + 1
+    diff = differentiation_matrix(nodes) * (2.0 / horizon)
+    weights = quadrature_weights(nodes) * (horizon / 2.0)
+    kron = np.kron(diff, np.eye(n))
+    size = n * k
+    base = np.zeros((2 * size, 2 * size))
+    base[:size, :size] = kron
+    base[size:, size:] = kron
+    offsets = np.arange(k)[:, None, None] * n
+    rows = offsets + np.arange(n)[None, :, None]
+    cols = offsets + np.arange(n)[None, None, :]
+    xx = (rows * (2 * size) + cols).reshape(-1)
+    to_legendre = np.linalg.inv(legendre.legvander(nodes, degree))
+    return _Grid(nodes, diff, weights, base, xx, to_legendre)
+
+
+def _check_inputs(problem, x0, degree, alpha, beta, method, tol, max_iter, terminal_costate):
+    if not isinstance(problem, OptimalControlProblem):
+        raise ValueError("problem must be an OptimalControlProblem")
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (problem.n_states,):
+        raise ValueError(f"x0 must have shape ({problem.n_states},), got {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        raise ValueError("x0 contains NaN or inf")
+    jgl_nodes(degree, alpha, beta)  # validates degree, alpha, beta
+    if method not in ("newton", "ql"):
+        raise ValueError(f"method must be 'newton' or 'ql', got {method!r}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be > 0, got {tol!r}")
+    if int(max_iter) != max_iter or max_iter < 1:
+        raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+    if terminal_costate not in ("exact", "paper"):
+        raise ValueError(f"terminal_costate must be 'exact' or 'paper', got {terminal_costate!r}")
+    return x0
+
+
+def _initial_guess(problem, guess, t, x_desired, u_desired):
+    """Nodal (x, u, lam) from a guess: None, an OCPResult, or a (x, u[, lam]) tuple."""
+    k, n = len(t), problem.n_states
+    if guess is None:
+        return np.array(x_desired, dtype=float), np.array(u_desired, dtype=float), np.zeros((k, n))
+    if isinstance(guess, OCPResult):
+        return tuple(np.array(v) for v in guess.interpolate(t, costate=True))
+    parts = list(guess) + [np.zeros((k, n))] * (3 - len(guess))
+    shapes = ((k, n), (k, problem.n_controls), (k, n))
+    out = []
+    for name, value, shape in zip(("x", "u", "lam"), parts, shapes, strict=True):
+        value = np.array(np.broadcast_to(np.asarray(value, dtype=float), shape))
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"guess {name} contains NaN or inf")
+        out.append(value)
+    return tuple(out)
+
+
+def _running_cost(problem, dx, du):
+    """1/2 [dx; du]^T [[Q, N], [N^T, R]] [dx; du] row by row."""
+    return 0.5 * (
+        np.einsum("ki,ij,kj->k", dx, problem.Q, dx)
+        + 2.0 * np.einsum("ki,ij,kj->k", dx, problem.cross_weight, du)
+        + np.einsum("ki,ij,kj->k", du, problem.R, du)
+    )
+
+
+def _terminal_cost(problem, x_final):
+    miss = problem.terminal_map @ x_final - problem.terminal_target
+    return 0.5 * miss @ problem.terminal_weight @ miss
+
+
+def _tail_ratio(grid, values):
+    coefficients = np.abs(grid.to_legendre @ values)
+    head = np.maximum(coefficients.max(axis=0), np.finfo(float).tiny)
+    return float((coefficients[-3:].max(axis=0) / head).max())
+
+
+def solve_ocp(
+    problem: OptimalControlProblem,
+    x0,
+    t0: float = 0.0,
+    *,
+    degree: int = 30,
+    alpha: float = 0.0,
+    beta: float = 0.0,
+    method: str = "newton",
+    guess=None,
+    tol: float = 1e-7,
+    max_iter: int = 100,
+    terminal_costate: str = "exact",
+    max_tail_ratio: float = 0.25,
+) -> OCPResult:
+    """Solve an optimal control problem on [t0, t0 + T] by pseudospectral collocation.
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+    x0 : array_like (n,)
+        State at t0.
+    t0 : float
+        Start of the horizon.
+    degree : int
+        N, the polynomial degree (N + 1 nodes), >= 2.
+    alpha, beta : float
+        Jacobi parameters (> -1) of the Gauss-Lobatto nodes; 0, 0 gives Legendre nodes.
+    method : {"newton", "ql"}
+        "ql" is the paper's quasi-linearization (eqs. 16-27); "newton" adds the curvature of
+        the dynamics to the costate equation (Newton's method on the same equations).
+    guess : None, OCPResult or tuple
+        Initial trajectory: None takes x_desired, u_desired (and zero costates); an OCPResult is
+        interpolated at the new nodes (the receding-horizon warm start); a tuple (x, u[, lam])
+        gives nodal values or constants broadcast to them.
+    tol : float
+        Convergence when the L2 norm of the change of all nodal states is below tol.
+    max_iter : int
+        Iteration limit.
+    terminal_costate : {"exact", "paper"}
+        "exact" imposes lambda(t+T) = M_f^T S_f (M_f x - psi). "paper" imposes half of it, the
+        convention that reproduces Williams' Table 1 (J is still evaluated with the full
+        terminal cost).
+    max_tail_ratio : float
+        A converged solution is rejected as unresolved (status 4) when, for some state or
+        control, the largest of its three highest Legendre coefficients exceeds this fraction of
+        its largest coefficient. A polynomial that resolves a smooth trajectory has a tail
+        orders of magnitude smaller; the paper's iteration at N = 20 settles on an aliased,
+        oscillating fixed point whose tail is as large as its head.
+
+    Returns
+    -------
+    OCPResult
+    """
+    x0 = _check_inputs(problem, x0, degree, alpha, beta, method, tol, max_iter, terminal_costate)
+    n, m, horizon = problem.n_states, problem.n_controls, problem.horizon
+    grid = _grid(int(degree), float(alpha), float(beta), horizon, n)
+    k = degree + 1
+    size = n * k
+    t = t0 + 0.5 * horizon * (grid.nodes + 1.0)
+    x_desired = np.asarray(problem.x_desired(t), dtype=float)
+    u_desired = np.asarray(problem.u_desired(t), dtype=float)
+    x, u, lam = _initial_guess(problem, guess, t, x_desired, u_desired)
+    # A warm start also reuses the previous solve's LU factors (as a preconditioner only).
+    linear_solver = guess.linear_solver if isinstance(guess, OCPResult) else ReusedLUSolver()
+
+    q, cross, r = problem.Q, problem.cross_weight, problem.R
+    terminal_scale = 0.5 if terminal_costate == "paper" else 1.0
+    terminal_block = terminal_scale * (
+        problem.terminal_map.T @ problem.terminal_weight @ problem.terminal_map
+    )
+    terminal_rhs = -terminal_scale * (
+        problem.terminal_map.T @ problem.terminal_weight @ problem.terminal_target
+    )
+    rhs = np.empty(2 * size)
+    step_norms = []
+    status = 1
+    iterations = 0
+    while iterations < max_iter:
+        iterations += 1
+        f = problem.dynamics(x, u, t)
+        if not np.all(np.isfinite(f)):
+            status = 2
+            break
+        a, b = problem.jacobians(x, u, t)
+        if method == "newton":
+            h_xx, h_xu, h_uu = problem.lagrangian_hessian(x, u, t, lam)
+            g_xx, g_xu, g_uu = q + h_xx, cross + h_xu, r + h_uu
+        else:
+            g_xx = np.broadcast_to(q, (k, n, n))
+            g_xu = np.broadcast_to(cross, (k, n, m))
+            g_uu = np.broadcast_to(r, (k, m, m))
+        try:
+            chol = np.linalg.cholesky(g_uu)
+        except np.linalg.LinAlgError:
+            status = 6
+            break
+        # G_uu^-1 [B^T, G_xu^T, r_u] in one batched triangular solve pair.
+        r_u = (u - u_desired) @ r.T + (x - x_desired) @ cross
+        stacked = np.concatenate(
+            [np.swapaxes(b, 1, 2), np.swapaxes(g_xu, 1, 2), r_u[:, :, None]], 2
+        )
+        solved = np.linalg.solve(np.swapaxes(chol, 1, 2), np.linalg.solve(chol, stacked))
+        guu_bt, guu_gxut, guu_ru = solved[:, :, :n], solved[:, :, n : 2 * n], solved[:, :, -1]
+        a_tilde = a - b @ guu_gxut
+        coupling = b @ guu_bt
+        g_hat = g_xx - g_xu @ guu_gxut
+        r_x = (x - x_desired) @ q.T + (u - u_desired) @ cross.T
+
+        matrix = grid.base.copy()
+        flat = matrix.reshape(-1)  # a view: block updates through precomputed flat indices
+        flat[grid.xx] -= a_tilde.reshape(-1)
+        flat[grid.xx + size] += coupling.reshape(-1)
+        flat[grid.xx + 2 * size * size] += g_hat.reshape(-1)
+        flat[grid.xx + (2 * size + 1) * size] += np.swapaxes(a_tilde, 1, 2).reshape(-1)
+        rhs[:size] = (
+            f - np.einsum("kij,kj->ki", a_tilde, x) - np.einsum("kij,kj->ki", b, guu_ru)
+        ).ravel()
+        rhs[size:] = (
+            -r_x + np.einsum("kij,kj->ki", g_xu, guu_ru) + np.einsum("kij,kj->ki", g_hat, x)
+        ).ravel()
+        # Boundary conditions replace the state rows at node 0 and the costate rows at node N.
+        matrix[:n] = 0.0
+        matrix[np.arange(n), np.arange(n)] = 1.0
+        rhs[:n] = x0
+        last = slice(2 * size - n, 2 * size)
+        matrix[last] = 0.0
+        matrix[last, 2 * size - n :] = np.eye(n)
+        matrix[last, size - n : size] = -terminal_block
+        rhs[last] = terminal_rhs
+
+        try:
+            z = linear_solver.solve(matrix, rhs)
+        except SingularMatrixError:
+            status = 5
+            break
+        x_new = z[:size].reshape(k, n)
+        lam_new = z[size:].reshape(k, n)
+        u_new = (
+            u
+            - guu_ru
+            - np.einsum("kij,kj->ki", guu_gxut, x_new - x)
+            - np.einsum("kij,kj->ki", guu_bt, lam_new)
+        )
+        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(u_new))):
+            status = 2
+            break
+        step = float(np.linalg.norm(x_new - x))
+        step_norms.append(step)
+        x, u, lam = x_new, u_new, lam_new
+        if step < tol:
+            status = 0
+            break
+        if step > _DIVERGENCE_GROWTH * max(min(step_norms), tol):
+            status = 3
+            break
+
+    cost = float(
+        grid.weights @ _running_cost(problem, x - x_desired, u - u_desired)
+        + _terminal_cost(problem, x[-1])
+    )
+    result = OCPResult(
+        t=t,
+        x=x,
+        u=u,
+        lam=lam,
+        cost=cost,
+        iterations=iterations,
+        step_norms=np.array(step_norms),
+        success=status == 0,
+        status=status,
+        message=STATUS_MESSAGES[status],
+        nodes=grid.nodes,
+        linear_solver=linear_solver,
+    )
+    if status == 0:
+        result.tail_ratio = _tail_ratio(grid, np.concatenate([x, u], axis=1))
+        if result.tail_ratio > max_tail_ratio:
+            result.status, result.success = 4, False
+            result.message = f"{STATUS_MESSAGES[4]} (tail ratio {result.tail_ratio:.3g})"
+    return result

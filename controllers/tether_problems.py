@@ -31,6 +31,7 @@ def stationkeeping_problem() -> OptimalControlProblem:
         x_desired=[0.0, 0.0, 1.0, 0.0],
         u_desired=[3.0],
         jacobians=rigid_tether.jacobians,
+        lagrangian_hessian=rigid_tether.lagrangian_hessian,
     )
 
 

@@ -229,6 +229,10 @@ def test_numerical_jacobians_and_hessian_match_analytic():
     h_numeric = numeric.lagrangian_hessian(x, u, t, lam)
     for exact, approx in zip(h_exact, h_numeric, strict=True):
         np.testing.assert_allclose(approx, exact, atol=1e-6)
+    for exact, closed_form in zip(
+        h_exact, rigid_tether.lagrangian_hessian(x, u, t, lam), strict=True
+    ):
+        np.testing.assert_allclose(closed_form, exact, atol=1e-12)
     # Independent check of one entry: d2(lam . f)/d theta^2 from the closed form of eq. (28).
     th, lm = x[:, 0], x[:, 2]
     expected = lam[:, 1] * 12 * np.sin(th) * np.cos(th) - lam[:, 3] * 6 * lm * np.cos(2 * th)

@@ -76,11 +76,14 @@ def differentiation_matrix(nodes: np.ndarray) -> np.ndarray:
     return d
 
 
-def interpolation_matrix(nodes: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Matrix L with L[i, j] = ell_j(s_i), the Lagrange basis at the points s."""
+def interpolation_matrix(nodes: np.ndarray, s: np.ndarray, weights=None) -> np.ndarray:
+    """Matrix L with L[i, j] = ell_j(s_i), the Lagrange basis at the points s.
+
+    ``weights`` are the nodes' barycentric weights, when the caller already has them.
+    """
     nodes = np.asarray(nodes, dtype=float)
     s = np.atleast_1d(np.asarray(s, dtype=float))
-    w = barycentric_weights(nodes)
+    w = barycentric_weights(nodes) if weights is None else weights
     diff = s[:, None] - nodes[None, :]
     exact = diff == 0.0
     diff[exact] = 1.0

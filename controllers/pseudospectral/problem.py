@@ -87,6 +87,10 @@ class OptimalControlProblem:
         ``jacobians(x, u, t) -> (A, B)`` of shapes (K, n, n), (K, n, m). When omitted they are
         computed numerically: complex step where the dynamics accept complex input, central
         differences otherwise.
+    lagrangian_hessian : callable, optional
+        ``lagrangian_hessian(x, u, t, lam) -> (H_xx, H_xu, H_uu)``, the blocks of
+        sum_i lam_i Hess f_i, used by Newton's method. When omitted it is computed numerically
+        from the Jacobians (see :meth:`lagrangian_hessian`).
     """
 
     def __init__(
@@ -105,11 +109,13 @@ class OptimalControlProblem:
         x_desired=None,
         u_desired=None,
         jacobians: Callable | None = None,
+        lagrangian_hessian: Callable | None = None,
     ):
         if not callable(dynamics):
             raise ValueError("dynamics must be callable")
-        if jacobians is not None and not callable(jacobians):
-            raise ValueError("jacobians must be callable or None")
+        for name, value in (("jacobians", jacobians), ("lagrangian_hessian", lagrangian_hessian)):
+            if value is not None and not callable(value):
+                raise ValueError(f"{name} must be callable or None")
         for name, value in (("n_states", n_states), ("n_controls", n_controls)):
             if int(value) != value or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
@@ -150,6 +156,7 @@ class OptimalControlProblem:
         self.x_desired = _reference("x_desired", x_desired, n)
         self.u_desired = _reference("u_desired", u_desired, m)
         self._jacobians = jacobians
+        self._lagrangian_hessian = lagrangian_hessian
 
     @property
     def has_analytic_jacobians(self) -> bool:
@@ -173,10 +180,12 @@ class OptimalControlProblem:
     def lagrangian_hessian(self, x, u, t, lam):
         """Blocks of sum_i lam_i Hess f_i: (H_xx, H_xu, H_uu) of shapes (K,n,n), (K,n,m), (K,m,m).
 
-        It is the Jacobian of z = (x, u) -> [A(z)^T lam, B(z)^T lam]. With analytic Jacobians
-        the outer derivative is a complex step (exact); otherwise the inner Jacobian already is
-        one, so the outer one takes central differences.
+        Analytic when given; otherwise the Jacobian of z = (x, u) -> [A(z)^T lam, B(z)^T lam]:
+        with analytic Jacobians the outer derivative is a complex step (exact), otherwise the
+        inner Jacobian already is one, so the outer one takes central differences.
         """
+        if self._lagrangian_hessian is not None:
+            return self._lagrangian_hessian(x, u, t, lam)
         n = self.n_states
         k = x.shape[0]
 

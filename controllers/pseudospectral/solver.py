@@ -21,6 +21,7 @@ from numpy.polynomial import legendre
 
 from controllers.pseudospectral.linear import ReusedLUSolver, SingularMatrixError
 from controllers.pseudospectral.nodes import (
+    barycentric_weights,
     differentiation_matrix,
     interpolation_matrix,
     jgl_nodes,
@@ -81,6 +82,7 @@ class OCPResult:
     message: str
     nodes: np.ndarray = field(repr=False)
     linear_solver: ReusedLUSolver = field(repr=False)
+    _barycentric: np.ndarray = field(repr=False)
     tail_ratio: float | None = None
 
     @property
@@ -102,7 +104,7 @@ class OCPResult:
         """
         scalar = np.ndim(t) == 0
         s = np.clip(self._node_coordinate(np.atleast_1d(t)), -1.0, 1.0)
-        basis = interpolation_matrix(self.nodes, s)
+        basis = interpolation_matrix(self.nodes, s, self._barycentric)
         out = [basis @ self.x, basis @ self.u] + ([basis @ self.lam] if costate else [])
         return tuple(v[0] for v in out) if scalar else tuple(out)
 
@@ -123,6 +125,7 @@ class _Grid:
     base: np.ndarray  # the collocation matrix without the model terms
     xx: np.ndarray  # flat indices of the n x n diagonal blocks of the state-state quarter
     to_legendre: np.ndarray  # nodal values -> Legendre coefficients
+    barycentric: np.ndarray
 
 
 @lru_cache(maxsize=32)
@@ -141,7 +144,7 @@ def _grid(degree, alpha, beta, horizon, n):
     cols = offsets + np.arange(n)[None, None, :]
     xx = (rows * (2 * size) + cols).reshape(-1)
     to_legendre = np.linalg.inv(legendre.legvander(nodes, degree))
-    return _Grid(nodes, diff, weights, base, xx, to_legendre)
+    return _Grid(nodes, diff, weights, base, xx, to_legendre, barycentric_weights(nodes))
 
 
 def _check_inputs(problem, x0, degree, alpha, beta, method, tol, max_iter, terminal_costate):
@@ -376,6 +379,7 @@ def solve_ocp(
         message=STATUS_MESSAGES[status],
         nodes=grid.nodes,
         linear_solver=linear_solver,
+        _barycentric=grid.barycentric,
     )
     if status == 0:
         result.tail_ratio = _tail_ratio(grid, np.concatenate([x, u], axis=1))

@@ -33,6 +33,8 @@ test: lint
 
 demo: $(STAMP)
 	$(BIN)/python scripts/table1.py
+	mkdir -p results
+	$(BIN)/python scripts/retrieval.py --plot results/fig2.png
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench.py

@@ -96,7 +96,7 @@ class RecedingHorizonPolicy:
         beta: float | None = None,
         method: str = "newton",
         tol: float = 1e-7,
-        max_iter: int = 20,
+        max_iter: int = 50,
         delay: float | str = 0.0,
         time_unit_seconds: float | None = None,
     ):

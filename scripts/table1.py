@@ -55,13 +55,16 @@ def measure(degrees, repeat, peer):
     problem = stationkeeping_problem()
     rows = []
     for degree in degrees:
-        for method, source in (("npsol", PAPER_NPSOL), ("proposed", PAPER_PROPOSED)):
+        for method, source, bc in (
+            ("npsol", PAPER_NPSOL, "direct"),
+            ("proposed", PAPER_PROPOSED, "paper"),
+        ):
             cost, seconds = source[degree]
             rows.append(
                 dict(
                     N=degree,
                     method=f"paper-{method}",
-                    bc="paper",
+                    bc=bc,
                     J=cost,
                     iterations=None,
                     success=cost is not None,
@@ -96,7 +99,7 @@ def measure(degrees, repeat, peer):
                 dict(
                     N=degree,
                     method="ipopt-lgl",
-                    bc="exact",
+                    bc="direct",
                     J=direct.cost,
                     iterations=direct.iterations,
                     success=direct.success,

@@ -1,0 +1,37 @@
+# PPO hyperparameters keyed by environment id (rl-zoo layout). `env_kwargs` configure the
+# training environment, `wrappers` are applied in order, `normalize` is VecNormalize's keyword
+# arguments (false to disable). Everything else goes to stable_baselines3.PPO.
+tether_env/RigidTetherRetrieval-v0:
+  n_timesteps: 300000
+  n_envs: 8
+  policy: MlpPolicy
+  env_kwargs:
+    initial_state_std: [0.1, 0.05, 0.05, 0.02]
+  wrappers: [agents.wrappers.TimeFeature]
+  normalize: {norm_obs: true, norm_reward: true}
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.999
+  gae_lambda: 0.98
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+
+tether_env/FlexibleTetherRetrieval-v0:
+  n_timesteps: 100000
+  n_envs: 4
+  policy: MlpPolicy
+  env_kwargs:
+    initial_state_std: [0.1, 0.05, 0.05, 0.02]
+  wrappers: [agents.wrappers.TimeFeature]
+  normalize: {norm_obs: true, norm_reward: true}
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.999
+  gae_lambda: 0.98
+  learning_rate: 0.0003
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}

@@ -1,0 +1,33 @@
+# TD3 hyperparameters keyed by environment id (rl-zoo layout); see ppo.yml for the keys.
+# `action_noise_std` is the std of SB3's NormalActionNoise on the normalised action.
+tether_env/RigidTetherRetrieval-v0:
+  n_timesteps: 100000
+  n_envs: 1
+  policy: MlpPolicy
+  env_kwargs:
+    initial_state_std: [0.1, 0.05, 0.05, 0.02]
+  wrappers: [agents.wrappers.TimeFeature]
+  normalize: {norm_obs: true, norm_reward: true}
+  learning_rate: 0.001
+  buffer_size: 300000
+  learning_starts: 5000
+  batch_size: 256
+  gamma: 0.999
+  action_noise_std: 0.1
+  policy_kwargs: {net_arch: [64, 64]}
+
+tether_env/FlexibleTetherRetrieval-v0:
+  n_timesteps: 50000
+  n_envs: 1
+  policy: MlpPolicy
+  env_kwargs:
+    initial_state_std: [0.1, 0.05, 0.05, 0.02]
+  wrappers: [agents.wrappers.TimeFeature]
+  normalize: {norm_obs: true, norm_reward: true}
+  learning_rate: 0.001
+  buffer_size: 300000
+  learning_starts: 5000
+  batch_size: 256
+  gamma: 0.999
+  action_noise_std: 0.1
+  policy_kwargs: {net_arch: [64, 64]}

@@ -1,0 +1,372 @@
+"""Training and loading of stable-baselines3 agents for the project's environments.
+
+Hyperparameters live in ``agents/configs/<algo>.yml``, keyed by environment id (rl-zoo layout),
+together with the environment arguments and wrappers the agent is trained with. A training run
+writes to one directory::
+
+    model.zip          the SB3 model (checkpointed atomically at every evaluation)
+    vecnormalize.pkl   VecNormalize statistics (observation and return normalisation)
+    replay_buffer.pkl  off-policy algorithms only, for resuming
+    evaluations.csv    timesteps, wall seconds, mean/std episode cost on the evaluation seeds
+    metadata.json      algorithm, env, seed, timesteps, wall time, command, git revision
+    tb/                TensorBoard logs
+
+Running the same command again resumes from the last checkpoint. :func:`load_agent` returns an
+:class:`AgentPolicy`, an SB3-style ``predict`` on the raw environment's observations (it applies
+the time feature and the frozen normalisation itself), so the benchmark scores it exactly like
+the model-based policies.
+
+torch and stable-baselines3 are imported inside the functions: they take 3-4 s to import.
+"""
+
+import csv
+import importlib
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import tether_env  # noqa: F401  (registers the environments)
+from agents.wrappers import TimeFeature, time_feature
+
+__all__ = [
+    "ALGORITHMS",
+    "EVAL_SEEDS",
+    "AgentConfig",
+    "AgentPolicy",
+    "load_agent",
+    "load_config",
+    "make_env",
+    "train",
+]
+
+ALGORITHMS = ("ppo", "sac", "td3")
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+#: Published evaluation seeds, disjoint from the training seeds (0, 1, 2, ...).
+EVAL_SEEDS = tuple(range(10_000, 10_020))
+_ENV_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "wrappers", "normalize")
+
+
+@dataclass
+class AgentConfig:
+    """One entry of a hyperparameter file."""
+
+    algo: str
+    env_id: str
+    n_timesteps: int
+    n_envs: int = 1
+    policy: str = "MlpPolicy"
+    env_kwargs: dict = field(default_factory=dict)
+    wrappers: list = field(default_factory=list)
+    normalize: dict | bool = False
+    hyperparameters: dict = field(default_factory=dict)
+
+
+def load_config(algo: str, env_id: str, path: str | Path | None = None) -> AgentConfig:
+    """The configuration of ``algo`` for ``env_id`` from ``path`` (default agents/configs)."""
+    if algo not in ALGORITHMS:
+        raise ValueError(f"algo must be one of {ALGORITHMS}, got {algo!r}")
+    path = CONFIG_DIR / f"{algo}.yml" if path is None else Path(path)
+    with open(path) as handle:
+        entries = yaml.safe_load(handle) or {}
+    if env_id not in entries:
+        raise ValueError(f"{path} has no entry for {env_id!r} (it has {sorted(entries)})")
+    entry = dict(entries[env_id])
+    env_part = {key: entry.pop(key) for key in _ENV_KEYS if key in entry}
+    if "n_timesteps" not in env_part:
+        raise ValueError(f"{path}: entry {env_id!r} needs n_timesteps")
+    return AgentConfig(algo=algo, env_id=env_id, hyperparameters=entry, **env_part)
+
+
+def _import(dotted: str):
+    module, _, name = dotted.rpartition(".")
+    return getattr(importlib.import_module(module), name)
+
+
+def make_env(env_id: str, env_kwargs: dict | None = None, wrappers=()) -> gym.Env:
+    """``gym.make`` plus the configured wrappers (dotted class names), applied in order."""
+    env = gym.make(env_id, **(env_kwargs or {}))
+    for wrapper in wrappers:
+        env = _import(wrapper)(env)
+    return env
+
+
+def _git_revision() -> str | None:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def _atomic_save(save, path: Path):
+    """Write through ``save(temporary_path)`` and rename: a checkpoint is never half written."""
+    temporary = path.with_name(path.name + ".tmp")
+    save(temporary)
+    # SB3 appends .zip to a model path that lacks it.
+    written = temporary if temporary.exists() else temporary.with_name(temporary.name + ".zip")
+    os.replace(written, path)
+
+
+class AgentPolicy:
+    """A trained SB3 model as a policy on the raw environment's observations.
+
+    Applies the time feature (when the agent was trained with it) from its own per-sub-env step
+    counters, then the frozen VecNormalize observation statistics, then ``model.predict``.
+    """
+
+    def __init__(
+        self,
+        model,
+        obs_mean=None,
+        obs_var=None,
+        clip_obs=10.0,
+        epsilon=1e-8,
+        time_feature_steps: int | None = None,
+    ):
+        self.model = model
+        self.obs_mean, self.obs_var = obs_mean, obs_var
+        self.clip_obs, self.epsilon = clip_obs, epsilon
+        self.time_feature_steps = time_feature_steps
+        self._steps = np.zeros(0, dtype=np.int64)
+
+    def _features(self, rows, episode_start):
+        if len(self._steps) < len(rows):
+            self._steps = np.concatenate(
+                [self._steps, np.zeros(len(rows) - len(self._steps), np.int64)]
+            )
+        if episode_start is not None:
+            starts = np.broadcast_to(np.asarray(episode_start, bool), (len(rows),))
+            self._steps[: len(rows)][starts] = 0
+        if self.time_feature_steps is not None:
+            feature = time_feature(self._steps[: len(rows)], self.time_feature_steps)
+            rows = np.column_stack([rows, feature])
+        if self.obs_mean is not None:
+            rows = np.clip(
+                (rows - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
+                -self.clip_obs,
+                self.clip_obs,
+            )
+        return rows.astype(np.float32)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        rows = obs[None, :] if single else obs
+        features = self._features(rows, episode_start)
+        actions, _ = self.model.predict(features, deterministic=deterministic)
+        self._steps[: len(rows)] += 1
+        return (actions[0] if single else actions), state
+
+
+def _time_feature_steps(env):
+    """``max_steps`` of the TimeFeature wrapper in ``env``'s wrapper chain, or None."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, TimeFeature):
+            return env.max_steps
+        env = env.env
+    return None
+
+
+def _evaluation_costs(policy_factory, config, seeds):
+    from controllers.evaluation import rollout
+
+    env = gym.make(config.env_id, **config.env_kwargs)
+    costs = [-rollout(env, policy_factory(), seed=seed).episode_return for seed in seeds]
+    env.close()
+    return np.array(costs)
+
+
+def _policy_from(model, vec_normalize, env_steps):
+    stats = vec_normalize.obs_rms if vec_normalize is not None and vec_normalize.norm_obs else None
+    return AgentPolicy(
+        model,
+        None if stats is None else stats.mean.copy(),
+        None if stats is None else stats.var.copy(),
+        vec_normalize.clip_obs if vec_normalize is not None else 10.0,
+        vec_normalize.epsilon if vec_normalize is not None else 1e-8,
+        env_steps,
+    )
+
+
+def train(
+    algo: str,
+    env_id: str,
+    *,
+    seed: int,
+    out_dir: str | Path,
+    timesteps: int | None = None,
+    config_path: str | Path | None = None,
+    eval_freq: int = 20_000,
+    eval_seeds=EVAL_SEEDS[:5],
+    progress_bar: bool = True,
+) -> Path:
+    """Train (or resume) one agent; returns the run directory. See the module docstring."""
+    import torch
+    from stable_baselines3 import PPO, SAC, TD3
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    torch.set_num_threads(1)
+    config = load_config(algo, env_id, config_path)
+    total = int(config.n_timesteps if timesteps is None else timesteps)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    classes = {"ppo": PPO, "sac": SAC, "td3": TD3}
+    venv = make_vec_env(
+        lambda: make_env(env_id, config.env_kwargs, config.wrappers),
+        n_envs=config.n_envs,
+        seed=seed,
+    )
+    resuming = (out / "model.zip").exists()
+    normalize_kwargs = config.normalize if isinstance(config.normalize, dict) else {}
+    hyper = dict(config.hyperparameters)
+    if resuming and config.normalize:
+        venv = VecNormalize.load(str(out / "vecnormalize.pkl"), venv)
+    elif config.normalize:
+        venv = VecNormalize(venv, gamma=hyper.get("gamma", 0.99), **normalize_kwargs)
+    vec_normalize = venv if isinstance(venv, VecNormalize) else None
+    if resuming:
+        model = classes[algo].load(out / "model.zip", env=venv, device="cpu")
+        if (out / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(out / "replay_buffer.pkl")
+    else:
+        noise_std = hyper.pop("action_noise_std", None)
+        if noise_std is not None:
+            n_actions = venv.action_space.shape[0]
+            hyper["action_noise"] = NormalActionNoise(
+                np.zeros(n_actions), noise_std * np.ones(n_actions)
+            )
+        model = classes[algo](
+            config.policy,
+            venv,
+            seed=seed,
+            device="cpu",
+            verbose=0,
+            tensorboard_log=str(out / "tb"),
+            **hyper,
+        )
+    env_steps = _time_feature_steps(make_env(env_id, config.env_kwargs, config.wrappers))
+    metadata_path = out / "metadata.json"
+    metadata = (
+        json.loads(metadata_path.read_text())
+        if metadata_path.exists()
+        else {
+            "algo": algo,
+            "env_id": env_id,
+            "seed": seed,
+            "wall_s": 0.0,
+            "eval_seeds": list(eval_seeds),
+            "config": {
+                "env_kwargs": config.env_kwargs,
+                "wrappers": config.wrappers,
+                "normalize": config.normalize,
+                "hyperparameters": config.hyperparameters,
+            },
+        }
+    )
+    started = time.perf_counter()
+    wall_before = metadata["wall_s"]
+
+    def checkpoint():
+        _atomic_save(lambda p: model.save(p), out / "model.zip")
+        if vec_normalize is not None:
+            _atomic_save(lambda p: vec_normalize.save(str(p)), out / "vecnormalize.pkl")
+        if hasattr(model, "save_replay_buffer"):
+            _atomic_save(lambda p: model.save_replay_buffer(p), out / "replay_buffer.pkl")
+        metadata.update(
+            timesteps=int(model.num_timesteps),
+            wall_s=wall_before + time.perf_counter() - started,
+            command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+            git_revision=_git_revision(),
+            time_feature_steps=env_steps,
+        )
+        _atomic_save(lambda p: p.write_text(json.dumps(metadata, indent=2)), metadata_path)
+
+    evaluated_at = []
+
+    def evaluate_and_checkpoint():
+        evaluated_at.append(model.num_timesteps)
+        costs = _evaluation_costs(
+            lambda: _policy_from(model, vec_normalize, env_steps), config, eval_seeds
+        )
+        new_file = not (out / "evaluations.csv").exists()
+        with open(out / "evaluations.csv", "a", newline="") as handle:
+            writer = csv.writer(handle)
+            if new_file:
+                writer.writerow(["timesteps", "wall_s", "mean_cost", "std_cost"])
+            writer.writerow(
+                [
+                    model.num_timesteps,
+                    f"{wall_before + time.perf_counter() - started:.2f}",
+                    f"{costs.mean():.6g}",
+                    f"{costs.std():.6g}",
+                ]
+            )
+        checkpoint()
+        return costs
+
+    class EvaluateAndCheckpoint(BaseCallback):
+        """Every ``eval_freq`` steps: score on the evaluation seeds, log, checkpoint."""
+
+        def __init__(self):
+            super().__init__()
+            self._next = (model.num_timesteps // eval_freq + 1) * eval_freq
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self._next:
+                self._next += eval_freq
+                self.logger.record("eval/mean_cost", float(evaluate_and_checkpoint().mean()))
+            return True
+
+    remaining = total - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=EvaluateAndCheckpoint(),
+            progress_bar=progress_bar,
+            reset_num_timesteps=not resuming,
+            tb_log_name=f"{algo}_seed{seed}",
+        )
+    if not evaluated_at or evaluated_at[-1] != model.num_timesteps:
+        evaluate_and_checkpoint()
+    venv.close()
+    return out
+
+
+def load_agent(path: str | Path) -> AgentPolicy:
+    """Load a run directory written by :func:`train` as an :class:`AgentPolicy`."""
+    import pickle
+
+    import torch
+    from stable_baselines3 import PPO, SAC, TD3
+
+    torch.set_num_threads(1)
+    path = Path(path)
+    metadata = json.loads((path / "metadata.json").read_text())
+    model = {"ppo": PPO, "sac": SAC, "td3": TD3}[metadata["algo"]].load(
+        path / "model.zip", device="cpu"
+    )
+    mean = var = None
+    clip_obs, epsilon = 10.0, 1e-8
+    if (path / "vecnormalize.pkl").exists():
+        with open(path / "vecnormalize.pkl", "rb") as handle:
+            stats = pickle.load(handle)  # a VecNormalize pickled without its venv
+        if stats.norm_obs:
+            mean, var = stats.obs_rms.mean, stats.obs_rms.var
+        clip_obs, epsilon = stats.clip_obs, stats.epsilon
+    return AgentPolicy(model, mean, var, clip_obs, epsilon, metadata.get("time_feature_steps"))

@@ -297,10 +297,13 @@ def train(
         )
         _atomic_save(lambda p: p.write_text(json.dumps(metadata, indent=2)), metadata_path)
 
-    evaluated_at = []
+    def last_evaluated_timesteps():
+        if not (out / "evaluations.csv").exists():
+            return None
+        last = (out / "evaluations.csv").read_text().strip().splitlines()[-1]
+        return int(last.split(",")[0]) if last[0].isdigit() else None
 
     def evaluate_and_checkpoint():
-        evaluated_at.append(model.num_timesteps)
         costs = _evaluation_costs(
             lambda: _policy_from(model, vec_normalize, env_steps), config, eval_seeds
         )
@@ -342,7 +345,7 @@ def train(
             reset_num_timesteps=not resuming,
             tb_log_name=f"{algo}_seed{seed}",
         )
-    if not evaluated_at or evaluated_at[-1] != model.num_timesteps:
+    if last_evaluated_timesteps() != model.num_timesteps:
         evaluate_and_checkpoint()
     venv.close()
     return out

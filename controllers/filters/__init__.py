@@ -1,0 +1,37 @@
+"""Sigma-point and extended Kalman filters with one interface (batched model calls).
+
+- :class:`SquareRootUKF`: square-root sigma-point filter, QR time update and downdate-free
+  measurement update (DESIGN.md §3).
+- :class:`UnscentedKalmanFilter`: the covariance-form UKF it must equal.
+- :class:`ExtendedKalmanFilter`: analytic or batched numerical Jacobians, Joseph form.
+- :func:`augment_with_parameters`: joint state and parameter estimation.
+"""
+
+from controllers.filters.augmented import AugmentedModel, augment_with_parameters
+from controllers.filters.base import FilterStats, KalmanFilterBase, SigmaPointFilterBase
+from controllers.filters.ekf import ExtendedKalmanFilter
+from controllers.filters.sigma_points import (
+    SigmaWeights,
+    psd_factor,
+    scaled_weights,
+    sigma_points,
+    tria,
+)
+from controllers.filters.srukf import SquareRootUKF
+from controllers.filters.ukf import UnscentedKalmanFilter
+
+__all__ = [
+    "AugmentedModel",
+    "ExtendedKalmanFilter",
+    "FilterStats",
+    "KalmanFilterBase",
+    "SigmaPointFilterBase",
+    "SigmaWeights",
+    "SquareRootUKF",
+    "UnscentedKalmanFilter",
+    "augment_with_parameters",
+    "psd_factor",
+    "scaled_weights",
+    "sigma_points",
+    "tria",
+]

@@ -1,0 +1,86 @@
+"""RL agents: configs, the time-feature wrapper, resumable training and the loaded policy."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents.training import ALGORITHMS, EVAL_SEEDS, load_agent, load_config, make_env, train
+from agents.wrappers import TimeFeature
+
+RIGID = "tether_env/RigidTetherRetrieval-v0"
+
+
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_every_algorithm_has_a_config_for_the_tether_envs(algo):
+    for env_id in (RIGID, "tether_env/FlexibleTetherRetrieval-v0"):
+        config = load_config(algo, env_id)
+        assert config.n_timesteps > 0 and config.policy == "MlpPolicy"
+        env = make_env(env_id, config.env_kwargs, config.wrappers)
+        assert env.observation_space.shape == (5,)  # state + time feature
+
+
+def test_unknown_entries_raise():
+    with pytest.raises(ValueError, match="algo"):
+        load_config("dqn", RIGID)
+    with pytest.raises(ValueError, match="no entry"):
+        load_config("ppo", "CartPole-v1")
+
+
+def test_time_feature_counts_down_to_zero_at_the_time_limit():
+    env = TimeFeature(gym.make(RIGID, episode_length=0.05))
+    obs, _ = env.reset(seed=0)
+    assert obs[-1] == 1.0 and env.observation_space.contains(obs)
+    features = [obs[-1]]
+    done = False
+    while not done:
+        obs, _, terminated, truncated, _ = env.step(np.zeros(1, np.float32))
+        features.append(obs[-1])
+        done = terminated or truncated
+    np.testing.assert_allclose(features, np.linspace(1.0, 0.0, env.max_steps + 1), atol=1e-6)
+
+
+def test_training_resumes_and_the_loaded_policy_matches_the_model(tmp_path):
+    run = tmp_path / "ppo"
+    config = tmp_path / "ppo.yml"
+    config.write_text(
+        f"{RIGID}:\n  n_timesteps: 1024\n  n_envs: 1\n  n_steps: 512\n  batch_size: 128\n"
+        "  env_kwargs: {episode_length: 1.0}\n  wrappers: [agents.wrappers.TimeFeature]\n"
+        "  normalize: {norm_obs: true, norm_reward: true}\n"
+    )
+    kwargs = dict(
+        seed=3,
+        out_dir=run,
+        config_path=config,
+        eval_freq=512,
+        eval_seeds=EVAL_SEEDS[:1],
+        progress_bar=False,
+    )
+    train("ppo", RIGID, timesteps=1024, **kwargs)
+    first = json.loads((run / "metadata.json").read_text())
+    assert first["timesteps"] >= 1024 and first["seed"] == 3
+    train("ppo", RIGID, timesteps=2048, **kwargs)  # resumes from the checkpoint
+    second = json.loads((run / "metadata.json").read_text())
+    assert second["timesteps"] >= 2048 and second["wall_s"] > first["wall_s"]
+    rows = (run / "evaluations.csv").read_text().splitlines()
+    assert rows[0] == "timesteps,wall_s,mean_cost,std_cost"
+    steps = [int(r.split(",")[0]) for r in rows[1:]]
+    assert steps == sorted(steps) and len(set(steps)) == len(steps)
+
+    policy = load_agent(run)
+    # The same decision as the SB3 model on the VecNormalize-d, time-featured observation.
+    import pickle
+
+    with open(run / "vecnormalize.pkl", "rb") as handle:
+        stats = pickle.load(handle)
+    obs = np.array([0.1, -0.02, 0.9, 0.01])
+    features = np.append(obs, 1.0)
+    normalised = np.clip(
+        (features - stats.obs_rms.mean) / np.sqrt(stats.obs_rms.var + stats.epsilon),
+        -stats.clip_obs,
+        stats.clip_obs,
+    )
+    expected, _ = policy.model.predict(normalised.astype(np.float32), deterministic=True)
+    action, _ = policy.predict(obs, episode_start=True)
+    np.testing.assert_array_equal(action, expected)

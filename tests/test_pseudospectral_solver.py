@@ -323,3 +323,11 @@ def test_casadi_lgl_peer_reproduces_the_papers_npsol_column():
         )
         assert peer.success, peer.status
         assert peer.cost == pytest.approx(expected, abs=3e-7)
+
+
+def test_divergence_is_reported():
+    # Two orbits of open-loop-unstable retrieval from a constant guess: Newton's steps blow up.
+    from controllers.tether_problems import retrieval_problem
+
+    result = solve_ocp(retrieval_problem(horizon=4 * np.pi), [0, 0, 1, 0], degree=60)
+    assert not result.success and result.status == 3 and "diverging" in result.message

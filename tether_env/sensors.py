@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Sensor", "SensorSuite"]
+__all__ = ["Sensor", "SensorBank", "SensorSuite"]
 
 
 @dataclass(frozen=True)
@@ -89,3 +89,73 @@ class SensorSuite:
                     self._next_sample_t[i] = max(self._next_sample_t[i], t) + 1.0 / sensor.rate_hz
             out.append(self._held[i])
         return np.concatenate(out)
+
+
+class SensorBank:
+    """One :class:`SensorSuite` per environment of a batch, measured with array operations.
+
+    Environment ``i`` reset with a seed sequence draws exactly what ``SensorSuite.reset`` and
+    successive ``SensorSuite.measure`` calls with that seed sequence draw: the same spawned
+    stream per sensor and the same sample times. Noise is drawn from each stream ``block``
+    samples at a time (the same numbers, in the same order, as one draw per sample).
+    """
+
+    def __init__(self, sensors, num_envs: int, block: int = 256):
+        self.suite = SensorSuite(sensors)
+        self.sensors = self.suite.sensors
+        self.num_envs = num_envs
+        self.block = block
+        n = len(self.sensors)
+        self.slices = []
+        start = 0
+        for sensor in self.sensors:
+            self.slices.append(slice(start, start + sensor.size))
+            start += sensor.size
+        self._rngs = [[None] * n for _ in range(num_envs)]
+        self._noise = [np.zeros((num_envs, block, s.size)) for s in self.sensors]
+        self._count = np.full((num_envs, n), -1, dtype=np.int64)
+        self._block_start = np.zeros((num_envs, n), dtype=np.int64)
+        self._next_sample_t = np.full((num_envs, n), np.inf)
+        self._held = np.full((num_envs, self.suite.size), np.nan)
+        self.fresh = np.zeros((num_envs, n), dtype=bool)
+
+    def reset(self, env: int, seed_sequence: np.random.SeedSequence):
+        """Spawn environment ``env``'s generators (as SensorSuite.reset) and forget its samples."""
+        self._rngs[env] = [np.random.default_rng(s) for s in seed_sequence.spawn(len(self.sensors))]
+        for i, sensor in enumerate(self.sensors):
+            self._noise[i][env] = self._rngs[env][i].standard_normal((self.block, sensor.size))
+        self._count[env] = -1
+        self._block_start[env] = 0
+        self._next_sample_t[env] = -np.inf
+        self._held[env] = np.nan
+
+    def measure(self, truth: dict, t, envs) -> np.ndarray:
+        """Measurements of the environments ``envs`` at their times ``t``.
+
+        ``truth[name]`` has shape (len(envs), size) or (len(envs),); returns (len(envs), size).
+        """
+        envs = np.asarray(envs)
+        t = np.asarray(t, dtype=float)
+        for i, sensor in enumerate(self.sensors):
+            due = t >= self._next_sample_t[envs, i] - 1e-12
+            self.fresh[envs, i] = due
+            if not due.any():
+                continue
+            rows = envs[due]
+            self._count[rows, i] += 1
+            local = self._count[rows, i] - self._block_start[rows, i]
+            for j in np.flatnonzero(local >= self.block):
+                env = rows[j]
+                self._noise[i][env] = self._rngs[env][i].standard_normal((self.block, sensor.size))
+                self._block_start[env, i] += self.block
+                local[j] -= self.block
+            true = np.asarray(truth[sensor.name], dtype=float).reshape(len(envs), sensor.size)
+            noise = self._noise[i][rows, local]
+            self._held[rows, self.slices[i]] = (
+                true[due] + self.suite._bias[i] + self.suite._std[i] * noise
+            )
+            if sensor.rate_hz is not None:
+                self._next_sample_t[rows, i] = (
+                    np.maximum(self._next_sample_t[rows, i], t[due]) + 1.0 / sensor.rate_hz
+                )
+        return self._held[envs].copy()

@@ -6,13 +6,29 @@ State x = (theta, theta', Lambda, Lambda'); primes are d/dtau.
     theta''  = -2 (theta' + 1) Lambda' / Lambda - 3 sin(theta) cos(theta)
     Lambda'' = Lambda [(theta' + 1)^2 + 3 cos^2(theta) - 1] - u
 
-Every function takes a batch: x of shape (K, 4), u of shape (K, 1), and accepts complex input
-(so that complex-step differentiation of the Jacobians is exact).
+``dynamics`` and ``jacobians`` take a batch: x of shape (K, 4), u of shape (K, 1), and accept
+complex input (so that complex-step differentiation of the Jacobians is exact).
+:func:`rk4_sample` propagates the state over one sample of constant tension by fixed-step RK4,
+integrating a running cost together with the state; it works component-wise on plain floats
+(fast for one plant) or on arrays of shape (K,) (a batch of plants), and is what the
+environments use.
 """
+
+import math
+from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["N_STATES", "N_CONTROLS", "dynamics", "jacobians"]
+__all__ = [
+    "N_STATES",
+    "N_CONTROLS",
+    "dynamics",
+    "jacobians",
+    "lagrangian_hessian",
+    "rates",
+    "retrieval_feedback",
+    "rk4_sample",
+]
 
 N_STATES = 4
 N_CONTROLS = 1
@@ -20,15 +36,28 @@ N_CONTROLS = 1
 
 def dynamics(x, u, t=None):
     """Right-hand side f(x, u): arrays (K, 4), (K, 1) -> (K, 4). Time-invariant; t is ignored."""
-    theta, rate, lam, lam_rate = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
-    s, c = np.sin(theta), np.cos(theta)
-    orbit_rate = rate + 1.0
     xdot = np.empty(np.broadcast_shapes(x.shape, (1, 4)), dtype=np.result_type(x, u))
-    xdot[:, 0] = rate
-    xdot[:, 1] = -2.0 * orbit_rate * lam_rate / lam - 3.0 * s * c
-    xdot[:, 2] = lam_rate
-    xdot[:, 3] = lam * (orbit_rate**2 + 3.0 * c**2 - 1.0) - u[:, 0]
+    xdot[:, 0], xdot[:, 1], xdot[:, 2], xdot[:, 3] = rates(
+        x[:, 0], x[:, 1], x[:, 2], x[:, 3], u[:, 0], np.sin, np.cos
+    )
     return xdot
+
+
+def rates(theta, rate, lam, lam_rate, u, sin=math.sin, cos=math.cos):
+    """Eq. (28) component-wise: the derivatives of (theta, theta', Lambda, Lambda').
+
+    Each argument is a float or an array (all broadcastable); ``sin`` and ``cos`` are the
+    functions for that type (``math``'s for floats, which is ~10x faster than numpy's on a
+    scalar; ``np.sin``/``np.cos`` for arrays or complex input).
+    """
+    s, c = sin(theta), cos(theta)
+    orbit_rate = rate + 1.0
+    return (
+        rate,
+        -2.0 * orbit_rate * lam_rate / lam - 3.0 * s * c,
+        lam_rate,
+        lam * (orbit_rate * orbit_rate + 3.0 * c * c - 1.0) - u,
+    )
 
 
 def jacobians(x, u, t=None):
@@ -50,3 +79,116 @@ def jacobians(x, u, t=None):
     b = np.zeros((k, 4, 1), dtype=a.dtype)
     b[:, 3, 0] = -1.0
     return a, b
+
+
+def lagrangian_hessian(x, u, t, lam):
+    """Blocks (H_xx, H_xu, H_uu) of sum_i lam_i Hess f_i for Newton's method, analytic.
+
+    Only theta'' and Lambda'' are nonlinear, and u enters linearly, so H_xu = H_uu = 0.
+    """
+    theta, rate, lam_len, lam_rate = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
+    mu_rate, mu_len_rate = lam[:, 1], lam[:, 3]
+    s2, c2 = np.sin(2.0 * theta), np.cos(2.0 * theta)
+    orbit_rate = rate + 1.0
+    k = x.shape[0]
+    h = np.zeros((k, 4, 4), dtype=np.result_type(x, lam))
+    # theta'' = -2 (theta'+1) Lambda'/Lambda - (3/2) sin 2theta
+    h[:, 0, 0] = mu_rate * 6.0 * s2 - mu_len_rate * 6.0 * lam_len * c2
+    h[:, 1, 2] = mu_rate * 2.0 * lam_rate / lam_len**2
+    h[:, 1, 3] = -mu_rate * 2.0 / lam_len
+    h[:, 2, 2] = -mu_rate * 4.0 * orbit_rate * lam_rate / lam_len**3
+    h[:, 2, 3] = mu_rate * 2.0 * orbit_rate / lam_len**2
+    # Lambda'' = Lambda [(theta'+1)^2 + 3 cos^2 theta - 1] - u
+    h[:, 1, 1] = mu_len_rate * 2.0 * lam_len
+    h[:, 0, 2] = -mu_len_rate * 3.0 * s2
+    h[:, 1, 2] += mu_len_rate * 2.0 * orbit_rate
+    h += np.swapaxes(np.triu(h, 1), 1, 2)
+    return h, np.zeros((k, 4, 1), dtype=h.dtype), np.zeros((k, 1, 1), dtype=h.dtype)
+
+
+def rk4_sample(
+    x: tuple,
+    u,
+    dt: float,
+    substeps: int = 1,
+    state_cost: Callable | None = None,
+    sin: Callable = math.sin,
+    cos: Callable = math.cos,
+):
+    """Propagate eq. (28) over ``dt`` at constant tension ``u`` by ``substeps`` RK4 steps.
+
+    Parameters
+    ----------
+    x : tuple of 4 floats or 4 arrays of shape (K,)
+        (theta, theta', Lambda, Lambda') at the start of the sample.
+    u : float or array of shape (K,)
+        Nondimensional tension, held over the sample.
+    dt : float
+        Sample length (nondimensional time).
+    substeps : int
+        Number of equal RK4 steps.
+    state_cost : callable or None
+        ``state_cost(theta, rate, lam, lam_rate)`` -> running cost density of the state; its
+        integral over the sample is computed by the same RK4 stages (exactly RK4 applied to the
+        state augmented with the cost integral), so it is as accurate as the state.
+    sin, cos : callable
+        Trigonometric functions for the component type (see :func:`rates`).
+
+    Returns
+    -------
+    x_next : tuple
+        The state at the end of the sample, same types as ``x``.
+    cost : float or array of shape (K,)
+        Integral of ``state_cost`` over the sample (0.0 when ``state_cost`` is None).
+    """
+    h = dt / substeps
+    half = 0.5 * h
+    sixth = h / 6.0
+    th, w, lam, lr = x
+    cost = 0.0
+    for _ in range(substeps):
+        a0, a1, a2, a3 = rates(th, w, lam, lr, u, sin, cos)
+        s1 = (th + half * a0, w + half * a1, lam + half * a2, lr + half * a3)
+        b0, b1, b2, b3 = rates(*s1, u, sin, cos)
+        s2 = (th + half * b0, w + half * b1, lam + half * b2, lr + half * b3)
+        c0, c1, c2, c3 = rates(*s2, u, sin, cos)
+        s3 = (th + h * c0, w + h * c1, lam + h * c2, lr + h * c3)
+        d0, d1, d2, d3 = rates(*s3, u, sin, cos)
+        if state_cost is not None:
+            cost = cost + sixth * (
+                state_cost(th, w, lam, lr)
+                + 2.0 * (state_cost(*s1) + state_cost(*s2))
+                + state_cost(*s3)
+            )
+        th = th + sixth * (a0 + 2.0 * (b0 + c0) + d0)
+        w = w + sixth * (a1 + 2.0 * (b1 + c1) + d1)
+        lam = lam + sixth * (a2 + 2.0 * (b2 + c2) + d2)
+        lr = lr + sixth * (a3 + 2.0 * (b3 + c3) + d3)
+    return (th, w, lam, lr), cost
+
+
+def retrieval_feedback(
+    theta,
+    rate,
+    lam,
+    lam_rate,
+    lam_final: float = 0.05,
+    bandwidth: float = 0.6,
+    libration_gain: float = 2.0,
+    cos: Callable = math.cos,
+):
+    """A stabilising retrieval law: tension that feedback-linearises eq. (28)'s radial equation.
+
+    It imposes Lambda'' = -2 w Lambda' - w^2 (Lambda - Lambda_f) + k Lambda theta' (critically
+    damped approach to Lambda_f at bandwidth w; the theta' term slows the reel while the tether
+    swings forward, which damps the libration that retrieval pumps). With the defaults it
+    retrieves the paper's task (1 -> 0.05 in two orbits) with peak theta ~15 deg and u in
+    [0.13, 3.35]. Components are floats or arrays (pass ``cos=np.cos`` for arrays). A baseline
+    for tests and benchmarks, not the project's controller.
+    """
+    wanted = (
+        -2.0 * bandwidth * lam_rate - bandwidth**2 * (lam - lam_final) + libration_gain * lam * rate
+    )
+    orbit_rate = rate + 1.0
+    c = cos(theta)
+    return lam * (orbit_rate * orbit_rate + 3.0 * c * c - 1.0) - wanted

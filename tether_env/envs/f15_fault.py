@@ -1,0 +1,591 @@
+"""F-15-like fighter holding attitude and altitude through an in-flight fault."""
+
+from collections.abc import Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from tether_env.faults import SENSOR_FAULTS, FaultSchedule
+from tether_env.physics.f15 import (
+    SURFACE_NAMES,
+    F15Plant,
+    euler_from_quaternion,
+    quaternion_from_euler,
+)
+from tether_env.physics.f15_sensors import SENSOR_SUITES, sensor_layout, sensor_truth
+from tether_env.sensors import SensorBank
+
+__all__ = ["F15FaultEnv", "F15FaultVectorEnv", "action_to_command", "command_to_action"]
+
+_DEG = np.pi / 180.0
+_PHYSICS_DT = 0.01
+DEFAULT_FAULTS = ({"kind": "locked", "target": "stabilator_left", "onset": (10.0, 20.0)},)
+# Normalised tracking errors (roll, pitch, altitude, airspeed, beta, p, q, r) and their weights.
+_ERROR_SCALE = np.array(
+    [10 * _DEG, 5 * _DEG, 100.0, 50.0, 5 * _DEG, 30 * _DEG, 10 * _DEG, 10 * _DEG]
+)
+_ERROR_WEIGHT = np.array([1.0, 1.0, 1.0, 0.25, 0.5, 0.1, 0.1, 0.1])
+_ACTION_WEIGHT = 0.01
+_STATE_BOUND = np.array(
+    [1e8, 1e8, 1e6, 5e3, 5e3, 5e3, 1, 1, 1, 1, 50, 50, 50, 1, 1, 1, 1, 1, 1], dtype=float
+)
+_SENSOR_BOUND = {
+    "airspeed": (0.0, 5e3),
+    "alpha": (-np.pi, np.pi),
+    "beta": (-np.pi, np.pi),
+    "body_rates": (-50.0, 50.0),
+    "attitude": (-np.pi, np.pi),
+    "altitude": (-1e5, 1e6),
+    "specific_force": (-1e4, 1e4),
+}
+
+
+def _surface_scales(plant):
+    """Deflection per unit action below and above zero for stabilator, aileron, rudder."""
+    low = -plant.surface_min[[0, 2, 3]]
+    high = plant.surface_max[[0, 2, 3]]
+    return low, high
+
+
+def action_to_command(action, plant: F15Plant):
+    """Map normalised actions (..., 4) to the plant's physical control (..., 5).
+
+    Stabilator, aileron and rudder map linearly on each side of zero onto their travel
+    (so action 0 is zero deflection and ±1 the limits; the stabilator's -1..+1 is -26°..+15°);
+    the throttle maps -1..1 onto 0..1. The stabilator command drives both halves.
+    """
+    a = np.asarray(action, dtype=float)
+    low, high = _surface_scales(plant)
+    surfaces = np.where(a[..., :3] < 0, a[..., :3] * low, a[..., :3] * high)
+    throttle = 0.5 * (a[..., 3] + 1.0)
+    return np.concatenate(
+        [surfaces[..., :1], surfaces[..., :1], surfaces[..., 1:], throttle[..., None]], axis=-1
+    )
+
+
+def command_to_action(command, plant: F15Plant):
+    """Inverse of :func:`action_to_command` (the stabilator action is the mean of both halves)."""
+    c = np.asarray(command, dtype=float)
+    low, high = _surface_scales(plant)
+    surfaces = np.stack([0.5 * (c[..., 0] + c[..., 1]), c[..., 2], c[..., 3]], axis=-1)
+    scaled = np.where(surfaces < 0, surfaces / low, surfaces / high)
+    return np.concatenate([scaled, 2.0 * c[..., 4:5] - 1.0], axis=-1)
+
+
+def _schedule_value(schedule, t, default):
+    """Piecewise-constant command: the value (deg) of the last breakpoint at or before t."""
+    value = default
+    for time, degrees in schedule:
+        if t + 1e-12 >= time:
+            value = degrees * _DEG
+    return value
+
+
+class _Episode:
+    """Everything of one episode that is not the plant state: streams, faults, sensors."""
+
+    def __init__(self, config, faults, bank, index):
+        self.config = config
+        self.bank, self.index = bank, index
+        self.layout = sensor_layout(bank.sensors)
+        self.schedule = FaultSchedule(faults, actuators=SURFACE_NAMES, sensors=self.layout)
+        self._next_event = 0.0
+        self.corrupts_sensors = any(f.kind in SENSOR_FAULTS for f in self.schedule.faults)
+
+    def reset(self, np_random, trim):
+        """Draw the streams from the env's generator; return the initial state."""
+        root = np.random.SeedSequence(int(np_random.integers(0, 2**63 - 1)))
+        init_ss, sensor_ss, fault_ss = root.spawn(3)
+        self.bank.reset(self.index, sensor_ss)
+        self.schedule.reset(fault_ss)
+        rng = np.random.default_rng(init_ss)
+        x = trim.x.copy()
+        if self.config["perturb"]:
+            roll, pitch, yaw = euler_from_quaternion(x[6:10])
+            d_roll, d_pitch = rng.uniform(-1.0, 1.0, 2) * np.array([2.0, 0.5]) * _DEG
+            x[6:10] = quaternion_from_euler(roll[0] + d_roll, pitch[0] + d_pitch, yaw[0])
+            x[3:6] += rng.uniform(-5.0, 5.0) * x[3:6] / np.linalg.norm(x[3:6])
+            x[10:13] += rng.uniform(-0.5, 0.5, 3) * _DEG
+        self.update_faults(0.0, x)
+        return x
+
+    def update_faults(self, t, x):
+        """Fault state at time t, in effect from t on: sets ``fault_state`` and the plant's p.
+
+        The state only changes at an onset or a clearance, so it is recomputed only then.
+        """
+        if t == 0.0 or t >= self._next_event - 1e-12:
+            fs = self.fault_state = self.schedule.state(t, x[15:19])
+            self.p = np.concatenate([fs.k, fs.b, fs.wing_damage])
+            self._next_event = self.schedule.next_event(t)
+
+    def observe(self, x, measured, t):
+        """Observation from the state and this environment's row of the sensor bank."""
+        fresh = self.bank.fresh[self.index]
+        if self.corrupts_sensors:
+            measured, self.fresh, self.valid = self.schedule.corrupt(measured, fresh, t)
+        else:
+            self.fresh, self.valid = fresh.copy(), np.ones(len(fresh), dtype=bool)
+        if self.config["observation"] == "state":
+            return np.clip(x, -_STATE_BOUND, _STATE_BOUND)
+        low, high = self.config["obs_bounds"]
+        return np.clip(measured, low, high)
+
+    def info(self, x, t, command, terminated_reason):
+        fs = self.fault_state
+        return {
+            "t": t,
+            "state": x.copy(),
+            "privileged": ("state", "fault"),
+            "fault": {
+                "k": dict(zip(SURFACE_NAMES, fs.k.tolist(), strict=True)),
+                "b": dict(zip(SURFACE_NAMES, fs.b.tolist(), strict=True)),
+                "wing_damage": fs.wing_damage,
+                "faults": self.schedule.describe(t),
+            },
+            "command": command,
+            "sensor_fresh": self.fresh.copy(),
+            "sensor_valid": self.valid.copy(),
+            "termination": terminated_reason,
+        }
+
+
+def _cost(y, x, action, command, action_trim):
+    """Per-step quadratic tracking cost of every row (see the class docstring)."""
+    errors = np.stack(
+        [
+            y[:, 6] - command[:, 0],
+            y[:, 7] - command[:, 1],
+            x[:, 2] - command[:, 2],
+            y[:, 0] - command[:, 3],
+            y[:, 2],
+            x[:, 10],
+            x[:, 11],
+            x[:, 12],
+        ],
+        axis=1,
+    )
+    # A row-wise sum, not a BLAS product, so that a batch of rows equals single rows bitwise.
+    tracking = np.sum((errors / _ERROR_SCALE) ** 2 * _ERROR_WEIGHT, axis=1)
+    return tracking + _ACTION_WEIGHT * np.sum((action - action_trim) ** 2, axis=1)
+
+
+def _envelope_exceeded(y, x, altitude_floor):
+    """Reason for loss of control per row ('' when inside the envelope)."""
+    reasons = np.full(len(x), "", dtype=object)
+    checks = (
+        (~np.all(np.isfinite(x), axis=1), "non-finite state"),
+        (np.abs(y[:, 6]) > 75 * _DEG, "bank beyond 75 deg"),
+        (np.abs(y[:, 7]) > 45 * _DEG, "pitch beyond 45 deg"),
+        ((y[:, 1] < -10 * _DEG) | (y[:, 1] > 30 * _DEG), "alpha outside [-10, 30] deg"),
+        (x[:, 2] < altitude_floor, "altitude loss beyond 2,000 ft"),
+    )
+    for mask, reason in reversed(checks):
+        reasons[mask] = reason
+    return reasons
+
+
+class F15FaultEnv(gym.Env):
+    """
+    ## Description
+
+    An F-15-like fighter (6-DOF, JSBSim's public F-15 aerodynamics, two engines, four rate- and
+    position-limited actuators; :mod:`tether_env.physics.f15`) flies wings level at 20,000 ft
+    and 780 ft/s. During the episode a fault occurs: by default the left stabilator locks where
+    it is at a time drawn uniformly in [10, 20] s (NASA flew an F-15 with one stabilator locked
+    in 1990). The task is to hold the commanded attitude and altitude through it.
+
+    ## Action Space
+
+    ``Box(-1, 1, (4,), float32)``: stabilator (symmetric), aileron, rudder, throttle.
+    Surfaces map linearly on each side of zero onto their travel (stabilator -26°..+15°,
+    aileron ±20°, rudder ±30°); throttle -1..1 maps to idle..military. See
+    :func:`action_to_command` and :func:`command_to_action`. Non-finite actions raise ValueError.
+
+    ## Observation Space
+
+    By default the sensor measurements (``Box(…, (13,), float64)``: true airspeed ft/s, α, β,
+    body rates p, q, r, roll, pitch, heading (rad), altitude ft, body specific force ft/s²;
+    :mod:`tether_env.physics.f15_sensors` gives the noise); ``sensors="degraded"`` gives 8
+    channels at 10 Hz (no vanes, no accelerometers); a sequence of
+    :class:`tether_env.sensors.Sensor` with those names gives a custom suite.
+    ``observation="state"`` gives the true
+    19-component plant state (:data:`tether_env.physics.f15.STATE_NAMES`). Values are clipped to
+    the (wide, finite) bounds of the space.
+
+    ## Rewards
+
+    ``-cost`` per step, with cost = Σ wᵢ (eᵢ/sᵢ)² + 0.01 |a - a_trim|² over the errors in roll,
+    pitch, altitude, airspeed, sideslip, p, q, r (scales 10°, 5°, 100 ft, 50 ft/s, 5°, 30°/s,
+    10°/s, 10°/s; weights 1, 1, 1, 0.25, 0.5, 0.1, 0.1, 0.1) and a_trim the trim action. A loss of
+    control costs ``crash_penalty`` once.
+
+    ## Starting State
+
+    The trim point (:meth:`F15Plant.trim`), perturbed from the episode's initial-state stream:
+    roll ±2°, pitch ±0.5°, airspeed ±5 ft/s, body rates ±0.5°/s (uniform); ``perturb=False``
+    starts exactly trimmed.
+
+    ## Episode End
+
+    Terminated on loss of control: |bank| > 75°, |pitch| > 45°, α outside [-10°, 30°], altitude
+    more than 2,000 ft below the start, or a non-finite state. Truncated at ``episode_time``
+    (60 s, 3,000 steps of 50 Hz).
+
+    ## Arguments
+
+    ``altitude_ft`` (20,000), ``airspeed_fps`` (780), ``faults`` (list of
+    :class:`tether_env.faults.Fault` or dicts; default the locked left stabilator; also
+    ``reset(options={"faults": [...]})``), ``observation`` ("sensors" | "state"), ``sensors``
+    ("full" | "degraded"), ``pitch_command`` / ``roll_command`` (sequences of (time s, deg)
+    breakpoints, piecewise constant; default the trim pitch and wings level), ``episode_time``,
+    ``perturb``, ``crash_penalty`` (100), ``render_mode`` ("rgb_array" | "human").
+
+    ``info`` holds, flagged in ``info["privileged"]``, the true state and the true fault
+    (``k``, ``b`` of each surface, wing damage, each fault's onset and activity, reported from
+    the first observation at or after the onset; the plant feels the fault from that time on),
+    plus the command, sensor freshness/validity and the
+    termination reason. The fault state is updated at each 50 Hz step; physics is RK4 at 100 Hz.
+
+    ## Version History
+
+    * v0: Initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        altitude_ft: float = 20_000.0,
+        airspeed_fps: float = 780.0,
+        faults: Sequence | None = None,
+        observation: str = "sensors",
+        sensors: str | Sequence = "full",
+        pitch_command: Sequence = (),
+        roll_command: Sequence = (),
+        episode_time: float = 60.0,
+        perturb: bool = True,
+        crash_penalty: float = 100.0,
+        render_mode: str | None = None,
+        plant: F15Plant | None = None,
+    ):
+        if observation not in ("sensors", "state"):
+            raise ValueError(f"observation must be 'sensors' or 'state', got {observation!r}")
+        if isinstance(sensors, str):
+            if sensors not in SENSOR_SUITES:
+                raise ValueError(f"sensors must be one of {tuple(SENSOR_SUITES)}, got {sensors!r}")
+            sensors = SENSOR_SUITES[sensors]
+        suite = tuple(sensors)
+        unknown = {s.name for s in suite} - set(_SENSOR_BOUND)
+        if unknown:
+            raise ValueError(f"unknown sensors {sorted(unknown)}; known: {sorted(_SENSOR_BOUND)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.plant = plant if plant is not None else F15Plant()
+        self.trim = self.plant.trim(altitude_ft, airspeed_fps)
+        if not self.trim.success:
+            raise RuntimeError(
+                f"no trim at {altitude_ft} ft, {airspeed_fps} ft/s: {self.trim.message}"
+            )
+        self.dt = 0.02
+        self.faults = tuple(DEFAULT_FAULTS if faults is None else faults)
+        low = np.concatenate([np.full(s.size, _SENSOR_BOUND[s.name][0]) for s in suite])
+        high = np.concatenate([np.full(s.size, _SENSOR_BOUND[s.name][1]) for s in suite])
+        self.config = {
+            "observation": observation,
+            "sensors": suite,
+            "perturb": perturb,
+            "obs_bounds": (low, high),
+            "pitch_command": tuple(pitch_command),
+            "roll_command": tuple(roll_command),
+            "episode_time": float(episode_time),
+            "crash_penalty": float(crash_penalty),
+            "altitude_ft": float(altitude_ft),
+            "airspeed_fps": float(airspeed_fps),
+        }
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+        if observation == "state":
+            self.observation_space = spaces.Box(-_STATE_BOUND, _STATE_BOUND, dtype=np.float64)
+        else:
+            self.observation_space = spaces.Box(low, high, dtype=np.float64)
+        self.action_trim = command_to_action(self.trim.u, self.plant)
+        roll0, pitch0, _ = euler_from_quaternion(self.trim.x[6:10])
+        self._trim_attitude = (float(roll0[0]), float(pitch0[0]))
+        self._bank, self._bank_index = SensorBank(suite, 1), 0
+        self._episode = None
+        self._renderer = None
+        self.x = None
+
+    # ------------------------------------------------------------------ shared with the vector env
+    def _command(self, t):
+        c = self.config
+        roll0, pitch0 = self._trim_attitude
+        return np.array(
+            [
+                _schedule_value(c["roll_command"], t, roll0),
+                _schedule_value(c["pitch_command"], t, pitch0),
+                c["altitude_ft"],
+                c["airspeed_fps"],
+            ]
+        )
+
+    def _begin(self, options):
+        faults = self.faults
+        if options and "faults" in options:
+            faults = tuple(options["faults"])
+        self._episode = _Episode(self.config, faults, self._bank, self._bank_index)
+        x = self._episode.reset(self.np_random, self.trim)
+        self.t = 0.0
+        self.steps = 0
+        return x
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.x = self._begin(options)
+        y = self.plant.h(self.x[None], self.trim.u)
+        obs = _observe([self], self.x[None], y)[0]
+        self._history = [(self.t, self.x.copy())]
+        info = self._episode.info(self.x, self.t, self._command(self.t), "")
+        return obs, info
+
+    def step(self, action):
+        if self.x is None:
+            raise RuntimeError("call reset before step")
+        action = np.asarray(action, dtype=float).reshape(4)
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be finite, got {action}")
+        action = np.clip(action, -1.0, 1.0)
+        u = action_to_command(action, self.plant)
+        p = self._episode.p
+        x = self.x
+        for _ in range(round(self.dt / _PHYSICS_DT)):
+            x = self.plant.step(x, u, p, _PHYSICS_DT)
+        self.x = x
+        self.steps += 1
+        self.t = self.steps * self.dt
+        y = self.plant.h(x, u, p)
+        obs, reward, terminated, truncated, infos = _finish([self], x[None], y[None], action[None])
+        if self.render_mode is not None:
+            self._history.append((self.t, x.copy()))
+        if self.render_mode == "human":
+            self.render()
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), infos[0]
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode")
+            return None
+        if self._renderer is None:
+            self._renderer = _Renderer(self.render_mode)
+        return self._renderer.draw(self._history, self._command(self.t))
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def _finish(envs, x, y, actions):
+    """Observations, rewards, terminations, truncations and infos of environments (of one
+    configuration) whose plants just moved to the rows of x, with measurement truths y."""
+    config = envs[0].config
+    commands = np.array([env._command(env.t) for env in envs])
+    cost = _cost(y, x, actions, commands, envs[0].action_trim)
+    reasons = _envelope_exceeded(y, x, config["altitude_ft"] - 2000.0)
+    terminated = reasons != ""
+    cost = cost + terminated * config["crash_penalty"]
+    times = np.array([env.t for env in envs])
+    truncated = ~terminated & (times >= config["episode_time"] - 1e-9)
+    for env, xi in zip(envs, x, strict=True):
+        env._episode.update_faults(env.t, xi)
+    observations = _observe(envs, x, y)
+    infos = [
+        env._episode.info(xi, env.t, command, reason)
+        for env, xi, command, reason in zip(envs, x, commands, reasons, strict=True)
+    ]
+    return observations, -cost, terminated, truncated, infos
+
+
+def _observe(envs, x, y):
+    """Observations of environments sharing one sensor bank, after their plants moved to x."""
+    bank = envs[0]._bank
+    times = np.array([env.t for env in envs])
+    measured = bank.measure(sensor_truth(y), times, [env._bank_index for env in envs])
+    return np.array(
+        [env._episode.observe(xi, mi, env.t) for env, xi, mi in zip(envs, x, measured, strict=True)]
+    )
+
+
+def _stack_infos(infos):
+    """Batch per-environment infos of identical structure the way VectorEnv does: arrays of
+    the leaves (object arrays for non-numeric ones) and a True ``_key`` mask beside each key."""
+    batched = {}
+    for key, value in infos[0].items():
+        values = [info[key] for info in infos]
+        if isinstance(value, dict):
+            batched[key] = _stack_infos(values)
+        elif isinstance(value, np.ndarray | int | float | bool | np.number):
+            batched[key] = np.array(values)
+        else:
+            batched[key] = np.empty(len(values), dtype=object)
+            batched[key][:] = values
+        batched[f"_{key}"] = np.ones(len(infos), dtype=bool)
+    return batched
+
+
+class _Renderer:
+    """Matplotlib attitude indicator and altitude / attitude history."""
+
+    def __init__(self, mode):
+        import matplotlib
+
+        self.mode = mode
+        if mode == "human" and matplotlib.get_backend().lower() != "agg":
+            import matplotlib.pyplot as plt
+
+            self.figure = plt.figure(figsize=(8, 4), dpi=80)
+            self._plt = plt
+        else:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+
+            self.figure = Figure(figsize=(8, 4), dpi=80)
+            FigureCanvasAgg(self.figure)
+            self._plt = None
+        self.horizon = self.figure.add_subplot(1, 2, 1)
+        self.trace = self.figure.add_subplot(1, 2, 2)
+
+    def draw(self, history, command):
+        times = np.array([t for t, _ in history])
+        states = np.array([x for _, x in history])
+        roll, pitch, _ = euler_from_quaternion(states[:, 6:10])
+        ax = self.horizon
+        ax.clear()
+        ax.set_xlim(-1, 1)
+        ax.set_ylim(-1, 1)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        offset = -pitch[-1] / (30 * _DEG)
+        c, s = np.cos(-roll[-1]), np.sin(-roll[-1])
+        xs = np.array([-3.0, 3.0, 3.0, -3.0])
+        ys = np.array([0.0, 0.0, -3.0, -3.0]) + offset
+        ax.set_facecolor("#6fa8dc")
+        ax.fill(c * xs - s * ys, s * xs + c * ys, color="#8b5a2b")
+        ax.plot([-0.4, -0.1, 0, 0.1, 0.4], [0, 0, -0.08, 0, 0], color="yellow", lw=3)
+        ax.set_title(
+            f"t = {times[-1]:.2f} s  roll {np.degrees(roll[-1]):+.1f}°  "
+            f"pitch {np.degrees(pitch[-1]):+.1f}°",
+            fontsize=8,
+        )
+        tr = self.trace
+        tr.clear()
+        tr.plot(times, states[:, 2] - command[2], label="altitude error (ft)")
+        tr.plot(times, np.degrees(roll) * 10, label="roll x10 (deg)")
+        tr.plot(times, np.degrees(pitch - command[1]) * 10, label="pitch error x10 (deg)")
+        tr.set_xlabel("time (s)")
+        tr.legend(fontsize=7, loc="upper left")
+        self.figure.canvas.draw()
+        if self.mode == "rgb_array":
+            return np.asarray(self.figure.canvas.buffer_rgba())[..., :3].copy()
+        if self._plt is not None:
+            self._plt.pause(0.001)
+        return None
+
+    def close(self):
+        if self._plt is not None:
+            self._plt.close(self.figure)
+
+
+class F15FaultVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`F15FaultEnv` with the plant integrated as one batch.
+
+    Sub-environment i behaves exactly like ``F15FaultEnv`` reset with seed ``seed + i``
+    (faults and sensors stay per environment; the RK4 integration runs on all rows at once).
+    Autoreset follows Gymnasium's default next-step mode: the step after an episode ends resets
+    that environment and returns its first observation with zero reward.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, **kwargs):
+        if kwargs.get("render_mode") is not None:
+            raise ValueError("the batched F-15 environment does not render")
+        kwargs.pop("render_mode", None)
+        self.num_envs = num_envs
+        first = F15FaultEnv(**kwargs)
+        self.envs = [first] + [
+            F15FaultEnv(plant=first.plant, **kwargs) for _ in range(num_envs - 1)
+        ]
+        self.plant = first.plant
+        bank = SensorBank(first._bank.sensors, num_envs)
+        for i, env in enumerate(self.envs):
+            env._bank, env._bank_index = bank, i
+        self.single_action_space = first.action_space
+        self.single_observation_space = first.observation_space
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
+        self.observation_space = gym.vector.utils.batch_space(
+            self.single_observation_space, num_envs
+        )
+        self._needs_reset = np.zeros(num_envs, dtype=bool)
+
+    def reset(self, *, seed=None, options=None):
+        if seed is None or isinstance(seed, int | np.integer):
+            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+        observations, infos = [], []
+        for env, s in zip(self.envs, seeds, strict=True):
+            obs, info = env.reset(seed=s, options=options)
+            observations.append(obs)
+            infos.append(info)
+        self._needs_reset[:] = False
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
+        return np.stack(observations), _stack_infos(infos)
+
+    def step(self, actions):
+        actions = np.asarray(actions, dtype=float).reshape(self.num_envs, 4)
+        if not np.all(np.isfinite(actions)):
+            raise ValueError("actions must be finite")
+        actions = np.clip(actions, -1.0, 1.0)
+        live = ~self._needs_reset
+        u = action_to_command(actions, self.plant)
+        x = np.array([env.x for env in self.envs])
+        p = np.array([env._episode.p for env in self.envs])
+        rows = np.flatnonzero(live)
+        xl, ul, pl = x[rows], u[rows], p[rows]
+        if len(rows):
+            for _ in range(round(self.envs[0].dt / _PHYSICS_DT)):
+                xl = self.plant.step(xl, ul, pl, _PHYSICS_DT)
+            yl = self.plant.h(xl, ul, pl)
+        observations = np.zeros((self.num_envs,) + self.single_observation_space.shape)
+        rewards = np.zeros(self.num_envs)
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        infos = [None] * self.num_envs
+        stepped = [self.envs[i] for i in rows]
+        for env, x_next in zip(stepped, xl, strict=True):
+            env.x = x_next
+            env.steps += 1
+            env.t = env.steps * env.dt
+        if len(rows):
+            obs, rew, term, trunc, step_infos = _finish(stepped, xl, yl, actions[rows])
+            observations[rows], rewards[rows], terminated[rows], truncated[rows] = (
+                obs,
+                rew,
+                term,
+                trunc,
+            )
+            for i, info in zip(rows, step_infos, strict=True):
+                infos[i] = info
+        for i in np.flatnonzero(~live):
+            observations[i], infos[i] = self.envs[i].reset(options=None)
+        infos = _stack_infos(infos)
+        self._needs_reset = terminated | truncated
+        return observations, rewards, terminated, truncated, infos

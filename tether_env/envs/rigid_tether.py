@@ -1,0 +1,222 @@
+"""Tethered-subsatellite retrieval with the rigid, massless rod model (Williams' eq. 28)."""
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from tether_env.envs.tether_base import (
+    STATE_BOUND,
+    TERMINATION_REASONS,
+    RetrievalTask,
+    TetherRetrievalEnv,
+)
+from tether_env.physics.rigid_tether import rk4_sample
+
+__all__ = ["RigidTetherRetrievalEnv", "RigidTetherRetrievalVectorEnv"]
+
+
+class RigidTetherRetrievalEnv(TetherRetrievalEnv):
+    """Retrieve a subsatellite on a rigid, massless tether by tension control.
+
+    ## Description
+
+    A platform on a circular 400 km orbit reels in a 500 kg subsatellite on a tether. The tether
+    is a massless inextensible rod of variable length in the orbital plane (Williams 2005,
+    eq. 28, nondimensional: time tau = omega t, length Lambda = l / L with L = 20 km, tension
+    u = T / (m omega^2 L), 12.80 N per unit):
+
+        theta''  = -2 (theta' + 1) Lambda' / Lambda - 3 sin(theta) cos(theta)
+        Lambda'' = Lambda [(theta' + 1)^2 + 3 cos^2(theta) - 1] - u
+
+    theta is the libration angle from the local vertical (positive forward, along track).
+    Retrieval is unstable under constant tension; the task is the paper's: from
+    (0, 0, 1, 0) to x_f = (0, 0, 0.05, 0) (1 km) in two orbits.
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``: normalised tension, mapped affinely to u in [0, u_max]
+    (a tether cannot push); ``action_to_tension`` / ``tension_to_action`` convert both ways.
+    Out-of-range actions are clipped and flagged (``info["action_clipped"]``; below -1 also
+    ``info["negative_tension_requested"]``); NaN or inf raise ValueError.
+
+    ## Observation Space
+
+    ``"state"`` (default): ``Box(float64)`` of (theta, theta', Lambda, Lambda'), bounds
+    +-(pi, 20, 4, 20) (generous: only a terminating step can leave them).
+    ``"measurement"``: (range, line of sight, reel length, reel rate), noisy, see
+    :func:`tether_env.envs.tether_base.default_sensors`.
+
+    ## Rewards
+
+    Minus the paper's cost over the step,
+    1/2 int [(x - x_f)' Q (x - x_f) + R (u - u_d)^2] dtau (Q = I, R = 1, u_d = 0.15), integrated
+    by the same RK4 stages as the state, and at the last step also minus
+    1/2 (x_N - x_f)' S_f (x_N - x_f) with S_f = diag(1, 1, 10, 1): the undiscounted return of a
+    complete episode is exactly -J. A termination costs ``termination_penalty`` (100) more.
+
+    ## Starting State
+
+    (0, 0, 1, 0), or ``options={"initial_state": x0}``, plus Gaussian perturbations of std
+    ``initial_state_std`` drawn from ``np_random`` when configured (default none).
+
+    ## Episode End
+
+    Terminated when the tether is lost: Lambda <= ``min_length`` (0.01; ``"reeled_in"``),
+    |theta| > ``max_libration`` (90 deg; ``"tumbling"``) or a non-finite state
+    (``"diverged"``), with ``info["termination_reason"]``. Truncated at ``episode_length``
+    (4 pi, 1257 steps at the default sample; the last step is shortened to end exactly there).
+
+    ## Arguments
+
+    ``gym.make("tether_env/RigidTetherRetrieval-v0", render_mode=None, observation="state",
+    control_dt=0.01, episode_length=4*pi, u_max=8.0, substeps=1, initial_state=None,
+    initial_state_std=None, sensors=None, faults=(), Q=None, R=1.0, S_f=None,
+    u_desired=0.15, x_target=None, min_length=0.01, max_libration=pi/2,
+    termination_penalty=100.0, parameters=None)``. ``substeps``: RK4 steps per sample (one is
+    accurate to ~1e-10 per sample at the default 0.01). ``parameters``
+    (:class:`TetherParameters`) sets the orbit and the force unit of ``info["tension_N"]``.
+    ``faults``: :class:`tether_env.faults.Fault` specs (onsets in seconds) on the actuator
+    ``"reel"`` (the applied tension becomes k u + b, clipped to [0, u_max]) and on the sensors.
+
+    ``info``: ``state`` (true), ``time``, ``tension`` (applied, nondimensional),
+    ``commanded_tension``, ``tension_N``, ``termination_reason``, ``action_clipped``,
+    ``negative_tension_requested``, ``slack`` (zero tension), ``cost`` (this step's), and with
+    faults ``faults`` and ``sensor_valid``.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    def __init__(self, render_mode: str | None = None, substeps: int = 1, **kwargs: Any):
+        super().__init__(render_mode=render_mode, **kwargs)
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.substeps = int(substeps)
+
+    def _reset_plant(self, x0: np.ndarray) -> None:
+        self._state = tuple(float(v) for v in x0)
+
+    def _advance(self, u: float, dt: float) -> tuple[float, bool]:
+        try:
+            self._state, cost = rk4_sample(self._state, u, dt, self.substeps, self.state_cost)
+        except (ZeroDivisionError, OverflowError, ValueError):  # math: inf or nan reached
+            self._state, cost = (math.nan,) * 4, math.nan
+        return cost, u == 0.0
+
+
+class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
+    """``num_envs`` rigid-tether retrievals stepped together in numpy (the vector entry point).
+
+    Same task, spaces (batched), reward and termination as :class:`RigidTetherRetrievalEnv`,
+    with the full state as observation. Autoreset is ``NEXT_STEP``: the step after an episode
+    ends resets that sub-environment (its action is ignored, its reward is 0). ``info`` holds
+    arrays over the sub-environments; ``info["termination_reason"]`` is an object array of
+    str or None.
+
+    ``gym.make_vec("tether_env/RigidTetherRetrieval-v0", num_envs=K,
+    vectorization_mode="vector_entry_point", **kwargs)``; the keyword arguments are those of
+    the single environment except ``observation``, ``sensors``, ``faults`` and
+    ``render_mode`` (full state only, no faults, no rendering: for training and sweeps).
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        render_mode: str | None = None,
+        initial_state: Sequence[float] | None = None,
+        initial_state_std: Sequence[float] | None = None,
+        substeps: int = 1,
+        **task_kwargs: Any,
+    ):
+        RetrievalTask.__init__(self, **task_kwargs)
+        if render_mode is not None:
+            raise ValueError("the batched rigid tether environment does not render")
+        if num_envs < 1 or substeps < 1:
+            raise ValueError("need num_envs >= 1 and substeps >= 1")
+        self.num_envs = int(num_envs)
+        self.render_mode = None
+        self.substeps = int(substeps)
+        self.initial_state = np.array(
+            (0.0, 0.0, 1.0, 0.0) if initial_state is None else initial_state, dtype=float
+        ).reshape(4)
+        self.initial_state_std = (
+            None if initial_state_std is None else np.array(initial_state_std, float).reshape(4)
+        )
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.single_observation_space = spaces.Box(-STATE_BOUND, STATE_BOUND, dtype=np.float64)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._x = np.tile(self.initial_state, (self.num_envs, 1))
+        self._start = self._x.copy()
+        self._time = np.zeros(self.num_envs)
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._prev_done = np.zeros(self.num_envs, dtype=bool)
+
+    def _draw_start(self, mask: np.ndarray) -> None:
+        count = int(mask.sum())
+        start = self._start[mask]
+        if self.initial_state_std is not None:
+            start = start + self.initial_state_std * self.np_random.standard_normal((count, 4))
+        self._x[mask] = start
+        self._time[mask] = 0.0
+        self._steps[mask] = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        start = self.initial_state
+        if options is not None and "initial_state" in options:
+            start = np.array(options["initial_state"], dtype=float)
+        self._start = np.broadcast_to(start, (self.num_envs, 4)).copy()
+        self._draw_start(np.ones(self.num_envs, dtype=bool))
+        if not (np.all(np.isfinite(self._x)) and np.all(self._x[:, 2] > self.min_length)):
+            raise ValueError("initial states must be finite with Lambda > min_length")
+        self._prev_done[:] = False
+        return self._x.copy(), {"state": self._x.copy(), "time": self._time.copy()}
+
+    def step(self, actions):
+        raw, clipped = self.validate_actions(actions, (self.num_envs,))
+        u = (clipped + 1.0) * (0.5 * self.u_max)
+        dt = np.minimum(self.control_dt, self.episode_length - self._time)
+        with np.errstate(all="ignore"):  # a diverging plant is reported, not warned about
+            x_next, state_cost = rk4_sample(
+                tuple(self._x.T), u, dt, self.substeps, self.state_cost, np.sin, np.cos
+            )
+            self._x = np.stack(x_next, axis=1)
+            self._time += dt
+            self._steps += 1
+            codes = self.failure_codes(*x_next)
+            terminated = codes != 0
+            truncated = ~terminated & (self._steps >= self.n_steps)
+            cost = state_cost + self.control_cost_rate(u) * dt
+            ended = terminated | truncated
+            cost = np.where(ended, cost + self.terminal_cost(self._x), cost)
+            cost = np.where(terminated, cost + self.termination_penalty, cost)
+            cost = np.where(codes == 1, self.termination_penalty, cost)
+        reasons = np.array([TERMINATION_REASONS[c] for c in codes], dtype=object)
+        if self._prev_done.any():
+            self._draw_start(self._prev_done)
+            cost[self._prev_done] = 0.0
+            terminated[self._prev_done] = False
+            truncated[self._prev_done] = False
+            reasons[self._prev_done] = None
+        self._prev_done = terminated | truncated
+        info = {
+            "state": self._x.copy(),
+            "time": self._time.copy(),
+            "tension": u,
+            "tension_N": u * self.parameters.force_unit,
+            "termination_reason": reasons,
+            "action_clipped": raw != clipped,
+            "negative_tension_requested": raw < -1.0,
+            "slack": u == 0.0,
+            "cost": cost,
+        }
+        return self._x.copy(), -cost, terminated, truncated, info

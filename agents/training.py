@@ -34,7 +34,7 @@ import numpy as np
 import yaml
 
 import tether_env  # noqa: F401  (registers the environments)
-from agents.wrappers import TimeFeature, time_feature
+from agents.wrappers import CenteredAction, TimeFeature, centered_action, time_feature
 
 __all__ = [
     "ALGORITHMS",
@@ -90,11 +90,22 @@ def _import(dotted: str):
     return getattr(importlib.import_module(module), name)
 
 
-def make_env(env_id: str, env_kwargs: dict | None = None, wrappers=()) -> gym.Env:
-    """``gym.make`` plus the configured wrappers (dotted class names), applied in order."""
-    env = gym.make(env_id, **(env_kwargs or {}))
+def _wrapper_specs(wrappers):
+    """(dotted name, kwargs) of each configured wrapper: a name, or {name: {kwargs}}."""
     for wrapper in wrappers:
-        env = _import(wrapper)(env)
+        if isinstance(wrapper, str):
+            yield wrapper, {}
+        else:
+            ((name, kwargs),) = wrapper.items()
+            yield name, dict(kwargs or {})
+
+
+def make_env(env_id: str, env_kwargs: dict | None = None, wrappers=()) -> gym.Env:
+    """``gym.make`` plus the configured wrappers, applied in order; each is a dotted class name
+    or a one-entry mapping ``{dotted name: {keyword arguments}}``."""
+    env = gym.make(env_id, **(env_kwargs or {}))
+    for name, kwargs in _wrapper_specs(wrappers):
+        env = _import(name)(env, **kwargs)
     return env
 
 
@@ -124,7 +135,8 @@ class AgentPolicy:
     """A trained SB3 model as a policy on the raw environment's observations.
 
     Applies the time feature (when the agent was trained with it) from its own per-sub-env step
-    counters, then the frozen VecNormalize observation statistics, then ``model.predict``.
+    counters, then the frozen VecNormalize observation statistics, then ``model.predict``, then
+    the action centring (when trained with :class:`~agents.wrappers.CenteredAction`).
     """
 
     def __init__(
@@ -135,8 +147,10 @@ class AgentPolicy:
         clip_obs=10.0,
         epsilon=1e-8,
         time_feature_steps: int | None = None,
+        action_center: float | None = None,
     ):
         self.model = model
+        self.action_center = action_center
         self.obs_mean, self.obs_var = obs_mean, obs_var
         self.clip_obs, self.epsilon = clip_obs, epsilon
         self.time_feature_steps = time_feature_steps
@@ -167,15 +181,17 @@ class AgentPolicy:
         rows = obs[None, :] if single else obs
         features = self._features(rows, episode_start)
         actions, _ = self.model.predict(features, deterministic=deterministic)
+        if self.action_center is not None:
+            actions = centered_action(actions, self.action_center).astype(actions.dtype)
         self._steps[: len(rows)] += 1
         return (actions[0] if single else actions), state
 
 
-def _time_feature_steps(env):
-    """``max_steps`` of the TimeFeature wrapper in ``env``'s wrapper chain, or None."""
+def _wrapper_attribute(env, wrapper_class, attribute):
+    """``attribute`` of the first ``wrapper_class`` in ``env``'s wrapper chain, or None."""
     while isinstance(env, gym.Wrapper):
-        if isinstance(env, TimeFeature):
-            return env.max_steps
+        if isinstance(env, wrapper_class):
+            return getattr(env, attribute)
         env = env.env
     return None
 
@@ -189,7 +205,7 @@ def _evaluation_costs(policy_factory, config, seeds):
     return np.array(costs)
 
 
-def _policy_from(model, vec_normalize, env_steps):
+def _policy_from(model, vec_normalize, env_steps, action_center):
     stats = vec_normalize.obs_rms if vec_normalize is not None and vec_normalize.norm_obs else None
     return AgentPolicy(
         model,
@@ -198,6 +214,7 @@ def _policy_from(model, vec_normalize, env_steps):
         vec_normalize.clip_obs if vec_normalize is not None else 10.0,
         vec_normalize.epsilon if vec_normalize is not None else 1e-8,
         env_steps,
+        action_center,
     )
 
 
@@ -260,7 +277,9 @@ def train(
             tensorboard_log=str(out / "tb"),
             **hyper,
         )
-    env_steps = _time_feature_steps(make_env(env_id, config.env_kwargs, config.wrappers))
+    probe = make_env(env_id, config.env_kwargs, config.wrappers)
+    env_steps = _wrapper_attribute(probe, TimeFeature, "max_steps")
+    action_center = _wrapper_attribute(probe, CenteredAction, "center")
     metadata_path = out / "metadata.json"
     metadata = (
         json.loads(metadata_path.read_text())
@@ -294,6 +313,7 @@ def train(
             command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
             git_revision=_git_revision(),
             time_feature_steps=env_steps,
+            action_center=action_center,
         )
         _atomic_save(lambda p: p.write_text(json.dumps(metadata, indent=2)), metadata_path)
 
@@ -305,7 +325,9 @@ def train(
 
     def evaluate_and_checkpoint():
         costs = _evaluation_costs(
-            lambda: _policy_from(model, vec_normalize, env_steps), config, eval_seeds
+            lambda: _policy_from(model, vec_normalize, env_steps, action_center),
+            config,
+            eval_seeds,
         )
         new_file = not (out / "evaluations.csv").exists()
         with open(out / "evaluations.csv", "a", newline="") as handle:
@@ -372,4 +394,12 @@ def load_agent(path: str | Path) -> AgentPolicy:
         if stats.norm_obs:
             mean, var = stats.obs_rms.mean, stats.obs_rms.var
         clip_obs, epsilon = stats.clip_obs, stats.epsilon
-    return AgentPolicy(model, mean, var, clip_obs, epsilon, metadata.get("time_feature_steps"))
+    return AgentPolicy(
+        model,
+        mean,
+        var,
+        clip_obs,
+        epsilon,
+        metadata.get("time_feature_steps"),
+        metadata.get("action_center"),
+    )

@@ -50,3 +50,31 @@ class TimeFeature(gym.ObservationWrapper):
     def observation(self, observation):
         feature = time_feature(self._steps, self.max_steps)
         return np.append(observation, feature).astype(self.observation_space.dtype)
+
+
+def centered_action(agent_action, center):
+    """Map an agent's action in [-1, 1] onto the env's [-1, 1] so that 0 lands on ``center``.
+
+    Piecewise linear and monotone: -1 -> -1, 0 -> center, +1 -> +1.
+    """
+    a = np.asarray(agent_action, dtype=np.float64)
+    return np.where(a >= 0.0, center + a * (1.0 - center), center + a * (1.0 + center))
+
+
+class CenteredAction(gym.ActionWrapper):
+    """Let the agent's zero action mean ``center`` in the env's normalised action space.
+
+    A Gaussian policy starts around zero; for the tether, zero is a tension of u_max / 2 = 4,
+    which reels in fast enough to tumble the subsatellite within a tenth of an orbit. Centring
+    on the hold tension (u = 3 at Lambda = 1: ``center = tension_to_action(3) = -0.25``) lets the
+    agent start from a surviving policy. The env, its objective and its action set are unchanged.
+    """
+
+    def __init__(self, env: gym.Env, center: float):
+        super().__init__(env)
+        if not -1.0 < center < 1.0:
+            raise ValueError(f"center must lie strictly inside (-1, 1), got {center}")
+        self.center = float(center)
+
+    def action(self, action):
+        return centered_action(action, self.center).astype(self.env.action_space.dtype)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from agents.training import ALGORITHMS, EVAL_SEEDS, load_agent, load_config, make_env, train
-from agents.wrappers import TimeFeature
+from agents.wrappers import CenteredAction, TimeFeature, centered_action
 
 RIGID = "tether_env/RigidTetherRetrieval-v0"
 
@@ -46,7 +46,8 @@ def test_training_resumes_and_the_loaded_policy_matches_the_model(tmp_path):
     config = tmp_path / "ppo.yml"
     config.write_text(
         f"{RIGID}:\n  n_timesteps: 1024\n  n_envs: 1\n  n_steps: 512\n  batch_size: 128\n"
-        "  env_kwargs: {episode_length: 1.0}\n  wrappers: [agents.wrappers.TimeFeature]\n"
+        "  env_kwargs: {episode_length: 1.0}\n  wrappers:\n    - agents.wrappers.TimeFeature\n"
+        "    - agents.wrappers.CenteredAction: {center: -0.25}\n"
         "  normalize: {norm_obs: true, norm_reward: true}\n"
     )
     kwargs = dict(
@@ -81,6 +82,16 @@ def test_training_resumes_and_the_loaded_policy_matches_the_model(tmp_path):
         -stats.clip_obs,
         stats.clip_obs,
     )
-    expected, _ = policy.model.predict(normalised.astype(np.float32), deterministic=True)
+    raw, _ = policy.model.predict(normalised.astype(np.float32), deterministic=True)
     action, _ = policy.predict(obs, episode_start=True)
-    np.testing.assert_array_equal(action, expected)
+    np.testing.assert_allclose(action, centered_action(raw, -0.25), rtol=1e-6)
+
+
+def test_centered_action_is_a_monotone_bijection_through_the_center():
+    a = np.linspace(-1.0, 1.0, 201)
+    b = centered_action(a, -0.25)
+    assert b[0] == -1.0 and b[100] == -0.25 and b[-1] == 1.0
+    assert np.all(np.diff(b) > 0)
+    env = CenteredAction(gym.make(RIGID), center=-0.25)
+    tension = env.unwrapped.action_to_tension(env.action(np.zeros(1)))
+    assert tension[0] == pytest.approx(3.0)  # the hold tension at Lambda = 1

@@ -12,6 +12,9 @@ a fixed bootstrap seed; for RL the interquartile mean across training seeds) int
 layout of issue 8; :func:`markdown_table`, :func:`write_csv` and the ``plot_*`` functions write
 the reports.
 
+:func:`parallel_map` runs the episodes (:func:`run_tasks`) or RL training runs
+(:func:`train_runs`, e.g. an algorithm's training seeds) on a local process pool or on Ray.
+
 Environments plug in through :class:`EnvFamily` (scenarios, policy builders, filter, task
 metrics, oracle): the two tether environments are registered here; another plant (the F-15)
 registers its own with :func:`register_env_family`.
@@ -51,18 +54,22 @@ __all__ = [
     "PolicySpec",
     "Scenario",
     "TimedPolicy",
+    "TrainingJob",
     "deterministic_part",
     "discover_agents",
     "episode_tasks",
     "filter_available",
     "markdown_table",
+    "parallel_map",
     "register_env_family",
     "run_episode",
     "run_tasks",
+    "run_training_job",
     "scenarios",
     "summarise",
     "summary_rows",
     "to_json",
+    "train_runs",
     "with_filter",
     "write_csv",
 ]
@@ -522,42 +529,47 @@ def _init_worker() -> None:
     _THREAD_LIMITER = pin_single_thread(torch_too=True)
 
 
-def _pinned_episode(task: EpisodeTask) -> dict:
-    """:func:`run_episode` in a worker pinned to one thread (the Ray task body)."""
+def _pinned_call(function: Callable, item: Any) -> Any:
+    """``function(item)`` in a worker pinned to one thread (the Ray task body)."""
     if "_THREAD_LIMITER" not in globals():
         _init_worker()
-    return run_episode(task)
+    return function(item)
 
 
-def run_tasks(
-    tasks: Sequence[EpisodeTask],
+def parallel_map(
+    function: Callable,
+    items: Sequence,
     *,
     backend: str = "local",
     workers: int = 2,
     address: str | None = None,
     progress: bool = True,
-) -> list[dict]:
-    """Run ``tasks``; results in the order of ``tasks`` whichever backend ran them.
+    desc: str = "tasks",
+) -> list:
+    """``[function(item) for item in items]`` in parallel; results in the order of ``items``.
+
+    ``function`` must be importable by name (a module-level function) and the items picklable.
 
     Parameters
     ----------
     backend : {"local", "ray"}
-        ``"local"``: a process pool of ``workers`` (at most 2; 1 runs in this process);
-        ``"ray"``: one Ray task per episode on the cluster at ``address``, or on a one-node
-        cluster started here bound to 127.0.0.1 (``pip install 'tether-rhc[sweep]'``).
+        ``"local"``: a process pool of ``workers`` (at most 2, started by spawning, each pinned
+        to one BLAS and one torch thread; 1 runs in this process, pinned the same way);
+        ``"ray"``: one Ray task per item on the cluster at ``address``, or on a one-node cluster
+        started here bound to 127.0.0.1 (``pip install 'tether-rhc[sweep]'``).
     progress : bool
-        tqdm progress bar over episodes (on stderr).
+        tqdm progress bar over the items (on stderr), labelled ``desc``.
     """
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress)
-    results: list[dict | None] = [None] * len(tasks)
+    bar = tqdm(total=len(items), desc=desc, disable=not progress)
+    results: list = [None] * len(items)
     if backend == "local":
         workers = max(1, min(2, int(workers)))
         if workers == 1:
             _init_worker()
-            for i, task in enumerate(tasks):
-                results[i] = run_episode(task)
+            for i, item in enumerate(items):
+                results[i] = function(item)
                 bar.update()
         else:
             import multiprocessing
@@ -565,7 +577,7 @@ def run_tasks(
 
             context = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(workers, context, initializer=_init_worker) as pool:
-                futures = {pool.submit(run_episode, task): i for i, task in enumerate(tasks)}
+                futures = {pool.submit(function, item): i for i, item in enumerate(items)}
                 for future in as_completed(futures):
                     results[futures[future]] = future.result()
                     bar.update()
@@ -586,8 +598,8 @@ def run_tasks(
                     _node_ip_address="127.0.0.1",
                 )
         try:
-            remote = ray.remote(num_cpus=1)(_pinned_episode)
-            pending = {remote.remote(task): i for i, task in enumerate(tasks)}
+            remote = ray.remote(num_cpus=1)(_pinned_call)
+            pending = {remote.remote(function, item): i for i, item in enumerate(items)}
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1)
                 for ref in done:
@@ -600,6 +612,50 @@ def run_tasks(
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
     bar.close()
     return results
+
+
+def run_tasks(tasks: Sequence[EpisodeTask], **backend_options: Any) -> list[dict]:
+    """:func:`run_episode` of every task, in order (options: those of :func:`parallel_map`)."""
+    return parallel_map(run_episode, tasks, desc="episodes", **backend_options)
+
+
+@dataclass
+class TrainingJob:
+    """One RL training run (arguments of :func:`agents.training.train`), as plain data."""
+
+    algo: str
+    env_id: str
+    seed: int
+    out_dir: str
+    timesteps: int | None = None
+    config_path: str | None = None
+    eval_freq: int = 20_000
+    eval_seeds: tuple = EVAL_SEEDS[:5]
+
+
+def run_training_job(job: TrainingJob) -> str:
+    """Train (or resume) ``job``; returns its run directory."""
+    from agents.training import train
+
+    return str(
+        train(
+            job.algo,
+            job.env_id,
+            seed=job.seed,
+            out_dir=job.out_dir,
+            timesteps=job.timesteps,
+            config_path=job.config_path,
+            eval_freq=job.eval_freq,
+            eval_seeds=job.eval_seeds,
+            progress_bar=False,
+        )
+    )
+
+
+def train_runs(jobs: Sequence[TrainingJob], **backend_options: Any) -> list[str]:
+    """Train several runs (e.g. the training seeds of an algorithm) as parallel tasks; the
+    run directories in order (options: those of :func:`parallel_map`)."""
+    return parallel_map(run_training_job, jobs, desc="training runs", **backend_options)
 
 
 # ---- aggregation -------------------------------------------------------------------------------

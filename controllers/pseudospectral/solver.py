@@ -4,8 +4,11 @@ conditions (Williams, eqs. 10-27).
 Every iteration linearises the dynamics about the current trajectory, collocates the state and
 costate equations at the Jacobi-Gauss-Lobatto nodes, replaces the state rows at the first node by
 the initial condition and the costate rows at the last node by the terminal condition, and solves
-one dense linear system for all nodal states and costates. The control follows from the
-stationarity condition node by node.
+one linear system for all nodal states and costates. The control follows from the stationarity
+condition node by node. The system is condensed before it is factored: states whose rate is
+another state (x_p' = x_v, detected from the Jacobians) have x_v and lam_p eliminated exactly
+(:mod:`controllers.pseudospectral.condense`; the full system is the fallback), and the LU factors
+are reused across iterations and warm starts by iterative refinement (:mod:`.linear`).
 
 ``method="ql"`` is the paper's iteration: the costate equation keeps A^T lambda but drops the
 curvature sum_i lambda_i Hess f_i, so it converges linearly. ``method="newton"`` keeps that term,
@@ -13,12 +16,14 @@ which makes the iteration Newton's method on the same collocation equations (qua
 convergence; it also converges where the paper's iteration fails, e.g. Table 1 at N = 20).
 """
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 from numpy.polynomial import legendre
 
+from controllers.pseudospectral.condense import CondensedCollocation, kinematic_pairs
 from controllers.pseudospectral.linear import ReusedLUSolver, SingularMatrixError
 from controllers.pseudospectral.nodes import (
     barycentric_weights,
@@ -122,29 +127,22 @@ class _Grid:
     nodes: np.ndarray
     diff: np.ndarray  # (2 / T) D
     weights: np.ndarray  # (T / 2) * integrals of the Lagrange basis
-    base: np.ndarray  # the collocation matrix without the model terms
-    xx: np.ndarray  # flat indices of the n x n diagonal blocks of the state-state quarter
     to_legendre: np.ndarray  # nodal values -> Legendre coefficients
     barycentric: np.ndarray
 
 
 @lru_cache(maxsize=32)
-def _grid(degree, alpha, beta, horizon, n):
+def _grid(degree, alpha, beta, horizon):
     nodes = jgl_nodes(degree, alpha, beta)
-    k = degree + 1
     diff = differentiation_matrix(nodes) * (2.0 / horizon)
     weights = quadrature_weights(nodes) * (horizon / 2.0)
-    kron = np.kron(diff, np.eye(n))
-    size = n * k
-    base = np.zeros((2 * size, 2 * size))
-    base[:size, :size] = kron
-    base[size:, size:] = kron
-    offsets = np.arange(k)[:, None, None] * n
-    rows = offsets + np.arange(n)[None, :, None]
-    cols = offsets + np.arange(n)[None, None, :]
-    xx = (rows * (2 * size) + cols).reshape(-1)
     to_legendre = np.linalg.inv(legendre.legvander(nodes, degree))
-    return _Grid(nodes, diff, weights, base, xx, to_legendre, barycentric_weights(nodes))
+    return _Grid(nodes, diff, weights, to_legendre, barycentric_weights(nodes))
+
+
+@lru_cache(maxsize=32)
+def _condensed(degree, alpha, beta, horizon, n, pairs):
+    return CondensedCollocation(_grid(degree, alpha, beta, horizon).diff, n, pairs)
 
 
 def _check_inputs(problem, x0, degree, alpha, beta, method, tol, max_iter, terminal_costate):
@@ -173,7 +171,7 @@ def _initial_guess(problem, guess, t, x_desired, u_desired):
     if guess is None:
         return np.array(x_desired, dtype=float), np.array(u_desired, dtype=float), np.zeros((k, n))
     if isinstance(guess, OCPResult):
-        return tuple(np.array(v) for v in guess.interpolate(t, costate=True))
+        return guess.interpolate(t, costate=True)  # fresh arrays from the interpolation
     parts = list(guess) + [np.zeros((k, n))] * (3 - len(guess))
     shapes = ((k, n), (k, problem.n_controls), (k, n))
     out = []
@@ -185,18 +183,25 @@ def _initial_guess(problem, guess, t, x_desired, u_desired):
     return tuple(out)
 
 
-def _running_cost(problem, dx, du):
-    """1/2 [dx; du]^T [[Q, N], [N^T, R]] [dx; du] row by row."""
-    return 0.5 * (
-        np.einsum("ki,ij,kj->k", dx, problem.Q, dx)
-        + 2.0 * np.einsum("ki,ij,kj->k", dx, problem.cross_weight, du)
-        + np.einsum("ki,ij,kj->k", du, problem.R, du)
-    )
+def _running_cost(deviation, running_weight):
+    """1/2 [dx; du]^T [[Q, N], [N^T, R]] [dx; du] row by row; ``deviation`` is [dx, du]."""
+    return 0.5 * np.einsum("ki,ki->k", deviation @ running_weight, deviation)
 
 
 def _terminal_cost(problem, x_final):
     miss = problem.terminal_map @ x_final - problem.terminal_target
     return 0.5 * miss @ problem.terminal_weight @ miss
+
+
+def _solve_positive_definite(matrices, rhs):
+    """matrices^-1 rhs for a batch of symmetric matrices; None if one is not positive definite."""
+    if matrices.shape[-1] == 1:
+        return rhs / matrices if np.all(matrices > 0.0) else None
+    try:
+        np.linalg.cholesky(matrices)
+    except np.linalg.LinAlgError:
+        return None
+    return np.linalg.solve(matrices, rhs)
 
 
 def _tail_ratio(grid, values):
@@ -261,9 +266,9 @@ def solve_ocp(
     """
     x0 = _check_inputs(problem, x0, degree, alpha, beta, method, tol, max_iter, terminal_costate)
     n, m, horizon = problem.n_states, problem.n_controls, problem.horizon
-    grid = _grid(int(degree), float(alpha), float(beta), horizon, n)
+    key = (int(degree), float(alpha), float(beta), horizon)
+    grid = _grid(*key)
     k = degree + 1
-    size = n * k
     t = t0 + 0.5 * horizon * (grid.nodes + 1.0)
     x_desired = np.asarray(problem.x_desired(t), dtype=float)
     u_desired = np.asarray(problem.u_desired(t), dtype=float)
@@ -272,6 +277,12 @@ def solve_ocp(
     linear_solver = guess.linear_solver if isinstance(guess, OCPResult) else ReusedLUSolver()
 
     q, cross, r = problem.Q, problem.cross_weight, problem.R
+    # r_x = dx Q^T + du N^T and r_u = dx N + du R^T in one product.
+    running_weight = np.block([[q.T, cross], [cross.T, r.T]])
+    if method == "ql":
+        g_xx = np.broadcast_to(q, (k, n, n))
+        g_xu = np.broadcast_to(cross, (k, n, m))
+        g_uu = np.broadcast_to(r, (k, m, m))
     terminal_scale = 0.5 if terminal_costate == "paper" else 1.0
     terminal_block = terminal_scale * (
         problem.terminal_map.T @ problem.terminal_weight @ problem.terminal_map
@@ -279,80 +290,54 @@ def solve_ocp(
     terminal_rhs = -terminal_scale * (
         problem.terminal_map.T @ problem.terminal_weight @ problem.terminal_target
     )
-    rhs = np.empty(2 * size)
+    system = None
+    ones = np.ones((k, 1))
     step_norms = []
     status = 1
     iterations = 0
     while iterations < max_iter:
         iterations += 1
         f = problem.dynamics(x, u, t)
-        if not np.all(np.isfinite(f)):
+        if not np.isfinite(f).all():
             status = 2
             break
         a, b = problem.jacobians(x, u, t)
+        if system is None or not system.layout.holds(a, b):
+            layout = _condensed(*key, n, kinematic_pairs(a, b))
+            system = layout.bind(terminal_block, terminal_rhs, x0)
+        gradient = np.concatenate([x - x_desired, u - u_desired], axis=1) @ running_weight
+        r_x, r_u = gradient[:, :n], gradient[:, n:]
         if method == "newton":
             h_xx, h_xu, h_uu = problem.lagrangian_hessian(x, u, t, lam)
             g_xx, g_xu, g_uu = q + h_xx, cross + h_xu, r + h_uu
-        else:
-            g_xx = np.broadcast_to(q, (k, n, n))
-            g_xu = np.broadcast_to(cross, (k, n, m))
-            g_uu = np.broadcast_to(r, (k, m, m))
-        try:
-            chol = np.linalg.cholesky(g_uu)
-        except np.linalg.LinAlgError:
-            status = 6
-            break
-        # G_uu^-1 [B^T, G_xu^T, r_u] in one batched triangular solve pair.
-        r_u = (u - u_desired) @ r.T + (x - x_desired) @ cross
+        # solved = G_uu^-1 [B^T, G_xu^T, r_u]; products = [B; G_xu] solved, node by node.
         stacked = np.concatenate(
             [np.swapaxes(b, 1, 2), np.swapaxes(g_xu, 1, 2), r_u[:, :, None]], 2
         )
-        solved = np.linalg.solve(np.swapaxes(chol, 1, 2), np.linalg.solve(chol, stacked))
-        guu_bt, guu_gxut, guu_ru = solved[:, :, :n], solved[:, :, n : 2 * n], solved[:, :, -1]
-        a_tilde = a - b @ guu_gxut
-        coupling = b @ guu_bt
-        g_hat = g_xx - g_xu @ guu_gxut
-        r_x = (x - x_desired) @ q.T + (u - u_desired) @ cross.T
-
-        matrix = grid.base.copy()
-        flat = matrix.reshape(-1)  # a view: block updates through precomputed flat indices
-        flat[grid.xx] -= a_tilde.reshape(-1)
-        flat[grid.xx + size] += coupling.reshape(-1)
-        flat[grid.xx + 2 * size * size] += g_hat.reshape(-1)
-        flat[grid.xx + (2 * size + 1) * size] += np.swapaxes(a_tilde, 1, 2).reshape(-1)
-        rhs[:size] = (
-            f - np.einsum("kij,kj->ki", a_tilde, x) - np.einsum("kij,kj->ki", b, guu_ru)
-        ).ravel()
-        rhs[size:] = (
-            -r_x + np.einsum("kij,kj->ki", g_xu, guu_ru) + np.einsum("kij,kj->ki", g_hat, x)
-        ).ravel()
-        # Boundary conditions replace the state rows at node 0 and the costate rows at node N.
-        matrix[:n] = 0.0
-        matrix[np.arange(n), np.arange(n)] = 1.0
-        rhs[:n] = x0
-        last = slice(2 * size - n, 2 * size)
-        matrix[last] = 0.0
-        matrix[last, 2 * size - n :] = np.eye(n)
-        matrix[last, size - n : size] = -terminal_block
-        rhs[last] = terminal_rhs
-
+        solved = _solve_positive_definite(g_uu, stacked)
+        if solved is None:
+            status = 6
+            break
+        products = np.concatenate([b, g_xu], axis=1) @ solved
+        # A~ = A - B G_uu^-1 G_xu^T, W = B G_uu^-1 B^T, G^ = G_xx - G_xu G_uu^-1 G_xu^T.
+        a_tilde = a - products[:, :n, n : 2 * n]
+        g_hat = g_xx - products[:, n:, n : 2 * n]
+        rhs_x = f - (a_tilde @ x[:, :, None])[:, :, 0] - products[:, :n, 2 * n]
+        rhs_lam = (g_hat @ x[:, :, None])[:, :, 0] + products[:, n:, 2 * n] - r_x
         try:
-            z = linear_solver.solve(matrix, rhs)
+            x_new, lam_new = system.solve(
+                linear_solver, a_tilde, products[:, :n, :n], g_hat, rhs_x, rhs_lam
+            )
         except SingularMatrixError:
             status = 5
             break
-        x_new = z[:size].reshape(k, n)
-        lam_new = z[size:].reshape(k, n)
-        u_new = (
-            u
-            - guu_ru
-            - np.einsum("kij,kj->ki", guu_gxut, x_new - x)
-            - np.einsum("kij,kj->ki", guu_bt, lam_new)
-        )
-        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(u_new))):
+        change = x_new - x
+        # u = u - G_uu^-1 (B^T lam_new + G_xu^T (x_new - x) + r_u)
+        u_new = u - (solved @ np.concatenate([lam_new, change, ones], axis=1)[:, :, None])[:, :, 0]
+        if not np.isfinite(x_new.sum() + lam_new.sum() + u_new.sum()):
             status = 2
             break
-        step = float(np.linalg.norm(x_new - x))
+        step = math.sqrt(np.vdot(change, change))
         step_norms.append(step)
         x, u, lam = x_new, u_new, lam_new
         if step < tol:
@@ -363,7 +348,8 @@ def solve_ocp(
             break
 
     cost = float(
-        grid.weights @ _running_cost(problem, x - x_desired, u - u_desired)
+        grid.weights
+        @ _running_cost(np.concatenate([x - x_desired, u - u_desired], axis=1), running_weight)
         + _terminal_cost(problem, x[-1])
     )
     result = OCPResult(

@@ -1,0 +1,157 @@
+"""Head-to-head benchmark: receding horizon, filter in the loop, baselines and RL agents.
+
+Every policy plays the same episodes (environment, scenario, evaluation seed: common random
+numbers). Writes to ``--out`` (default results/): benchmark.md (the tables), benchmark.csv (one
+row per env, scenario and policy), episodes.csv (one row per episode), benchmark.json (issue 8's
+layout), benchmark_config.json (what was run, wall time) and the plots benchmark_cost.png,
+benchmark_trajectories.png and benchmark_learning_curves.png (when the RL runs have
+evaluations.csv). ``--json`` also prints the JSON. RL agents are the runs under ``--agents``
+(default agents/pretrained/<algo>/<env>/seed<k>).
+
+``--quick`` is the ``make demo`` configuration: both tether environments, both scenarios,
+2 evaluation seeds, every available policy (pretrained agents).
+"""
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+QUICK = {
+    "envs": ["tether_env/RigidTetherRetrieval-v0", "tether_env/FlexibleTetherRetrieval-v0"],
+    "scenarios": ["nominal", "perturbed"],
+    "seeds": 2,
+}
+
+
+def _policy_specs(env_id, kinds, agents_root, bench):
+    """The specs of ``kinds`` on ``env_id``; RL runs found under ``agents_root``."""
+    agents = bench.discover_agents(env_id, agents_root)
+    specs = []
+    for kind in kinds:
+        if kind in ("rhc", "baseline"):
+            specs.append(bench.PolicySpec(kind, kind))
+        elif kind == "rhc+filter":
+            specs.append(bench.with_filter(bench.PolicySpec("rhc", "rhc")))
+        elif kind == "rl":
+            specs += agents
+        elif kind == "rl+filter":
+            specs += [bench.with_filter(spec) for spec in agents]
+    return specs
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--envs", nargs="+", default=QUICK["envs"], help="environment ids")
+    parser.add_argument("--scenarios", nargs="+", default=QUICK["scenarios"], help="scenario names")
+    parser.add_argument(
+        "--seeds", type=int, default=5, help="number of evaluation seeds (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--policies",
+        nargs="+",
+        default=None,
+        help="policy kinds: rhc rhc+filter baseline rl rl+filter (default: all available)",
+    )
+    parser.add_argument("--agents", default=None, help="root of the RL run directories")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local")
+    parser.add_argument("--address", default=None, help="address of an existing Ray cluster")
+    parser.add_argument("--workers", type=int, default=2, help="parallel episodes (local: <= 2)")
+    parser.add_argument("--out", default="results", help="output directory")
+    parser.add_argument("--json", action="store_true", help="print the JSON summary")
+    parser.add_argument(
+        "--episode-length", type=float, default=None, help="override the episode length"
+    )
+    parser.add_argument("--no-oracle", action="store_true", help="skip the oracle solves")
+    parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--quick", action="store_true", help="the make demo configuration")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.envs, args.scenarios, args.seeds = QUICK["envs"], QUICK["scenarios"], QUICK["seeds"]
+
+    from controllers.threads import pin_single_thread
+
+    _limit = pin_single_thread()
+    import agents.benchmark as bench
+    from agents.training import EVAL_SEEDS
+
+    if args.backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            sys.exit(bench.RAY_INSTALL_HINT)
+    if not 1 <= args.seeds <= len(EVAL_SEEDS):
+        sys.exit(f"--seeds must be in 1..{len(EVAL_SEEDS)} (the published evaluation seeds)")
+    available = [k for k in bench.KINDS if k not in bench.FILTER_KINDS or bench.filter_available()]
+    kinds = args.policies or available
+    unknown = sorted(set(kinds) - set(bench.KINDS))
+    if unknown:
+        sys.exit(f"unknown policy kinds {unknown}; choose from {bench.KINDS}")
+    missing = [k for k in kinds if k not in available]
+    if missing:
+        sys.exit(f"{missing} unavailable: controllers.in_the_loop does not import")
+    agents_root = args.agents or bench.PRETRAINED_DIR
+    policies = {env: _policy_specs(env, kinds, agents_root, bench) for env in args.envs}
+    for env in args.envs:
+        if ("rl" in kinds or "rl+filter" in kinds) and not bench.discover_agents(env, agents_root):
+            print(f"note: no RL agents for {env} under {agents_root}", file=sys.stderr)
+    env_kwargs = {} if args.episode_length is None else {"episode_length": args.episode_length}
+    tasks = bench.episode_tasks(
+        args.envs,
+        args.scenarios,
+        policies,
+        EVAL_SEEDS[: args.seeds],
+        env_kwargs=env_kwargs,
+        oracle=not args.no_oracle,
+    )
+    started = time.perf_counter()
+    results = bench.run_tasks(
+        tasks, backend=args.backend, workers=args.workers, address=args.address
+    )
+    wall = time.perf_counter() - started
+    summary = bench.summarise(results)
+    config = {
+        "envs": args.envs,
+        "scenarios": args.scenarios,
+        "seeds": list(EVAL_SEEDS[: args.seeds]),
+        "policies": kinds,
+        "backend": args.backend,
+        "episode_kwargs": env_kwargs,
+        "episodes": len(tasks),
+        "wall_s": wall,
+    }
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = bench.markdown_table(summary)
+    (out / "benchmark.md").write_text(table)
+    bench.write_csv(bench.summary_rows(summary), out / "benchmark.csv", bench.SUMMARY_COLUMNS)
+    bench.write_csv([r["record"] for r in results], out / "episodes.csv")
+    (out / "benchmark.json").write_text(bench.to_json(summary))
+    (out / "benchmark_config.json").write_text(bench.to_json(config))
+    if not args.no_plots:
+        bench.plot_costs(summary, out / "benchmark_cost.png")
+        bench.plot_trajectories(results, out / "benchmark_trajectories.png")
+        rhc_costs = {
+            env: entry["policies"]["rhc"]["scenarios"].get("perturbed", {}).get("cost", {})
+            for env, entry in summary["envs"].items()
+            if "rhc" in entry["policies"]
+        }
+        rl_specs = [s for specs in policies.values() for s in specs if s.kind == "rl"]
+        bench.plot_learning_curves(
+            rl_specs,
+            {env: cost.get("mean", math.nan) for env, cost in rhc_costs.items()},
+            out / "benchmark_learning_curves.png",
+        )
+    if args.json:
+        print(bench.to_json(summary))
+    else:
+        print(table)
+        print(f"{len(tasks)} episodes in {wall:.1f} s; written to {out}/")
+
+
+if __name__ == "__main__":
+    main()

@@ -210,6 +210,16 @@ def test_termination_reasons(env_cls):
     )
     assert infos[-1]["termination_reason"] == "reeled_in"
     assert rewards[-1] < -env.termination_penalty
+    slack = np.array([-1.0])  # zero tension: gravity gradient pays the tether out
+    _, rewards, infos = _run(
+        env,
+        options={"initial_state": [0.0, 0.0, 1.4, 0.5]},
+        policy=lambda e, x: slack,
+        max_steps=200,
+    )
+    assert infos[-1]["termination_reason"] == "overdeployed"
+    assert infos[-1]["state"][2] >= env.max_length
+    assert rewards[-1] < -env.termination_penalty
     _, rewards, infos = _run(
         env,
         options={"initial_state": [0.0, 1e200, 0.5, 0.0]},

@@ -51,8 +51,8 @@ class FlexibleTetherRetrievalEnv(TetherRetrievalEnv):
 
     ## Episode End
 
-    As for the rigid environment (``"reeled_in"``, ``"tumbling"``, ``"diverged"``,
-    truncation at 4 pi).
+    As for the rigid environment (``"reeled_in"``, ``"tumbling"``, ``"overdeployed"``,
+    ``"diverged"``, truncation at 4 pi).
 
     ## Arguments
 

@@ -67,7 +67,8 @@ class RigidTetherRetrievalEnv(TetherRetrievalEnv):
     ## Episode End
 
     Terminated when the tether is lost: Lambda <= ``min_length`` (0.01; ``"reeled_in"``),
-    |theta| > ``max_libration`` (90 deg; ``"tumbling"``) or a non-finite state
+    |theta| > ``max_libration`` (90 deg; ``"tumbling"``), Lambda >= ``max_length`` (1.5;
+    ``"overdeployed"``: more tether paid out than the reel holds) or a non-finite state
     (``"diverged"``), with ``info["termination_reason"]``. Truncated at ``episode_length``
     (4 pi, 1257 steps at the default sample; the last step is shortened to end exactly there).
 
@@ -76,7 +77,7 @@ class RigidTetherRetrievalEnv(TetherRetrievalEnv):
     ``gym.make("tether_env/RigidTetherRetrieval-v0", render_mode=None, observation="state",
     control_dt=0.01, episode_length=4*pi, u_max=8.0, substeps=1, initial_state=None,
     initial_state_std=None, sensors=None, faults=(), Q=None, R=1.0, S_f=None,
-    u_desired=0.15, x_target=None, min_length=0.01, max_libration=pi/2,
+    u_desired=0.15, x_target=None, min_length=0.01, max_length=1.5, max_libration=pi/2,
     termination_penalty=100.0, parameters=None)``. ``substeps``: RK4 steps per sample (one is
     accurate to ~1e-10 per sample at the default 0.01). ``parameters``
     (:class:`TetherParameters`) sets the orbit and the force unit of ``info["tension_N"]``.
@@ -176,8 +177,13 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
             start = np.array(options["initial_state"], dtype=float)
         self._start = np.broadcast_to(start, (self.num_envs, 4)).copy()
         self._draw_start(np.ones(self.num_envs, dtype=bool))
-        if not (np.all(np.isfinite(self._x)) and np.all(self._x[:, 2] > self.min_length)):
-            raise ValueError("initial states must be finite with Lambda > min_length")
+        lengths = self._x[:, 2]
+        if not (
+            np.all(np.isfinite(self._x))
+            and np.all(lengths > self.min_length)
+            and np.all(lengths < self.max_length)
+        ):
+            raise ValueError("initial states must be finite with min_length < Lambda < max_length")
         self._prev_done[:] = False
         return self._x.copy(), {"state": self._x.copy(), "time": self._time.copy()}
 

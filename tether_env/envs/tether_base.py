@@ -45,7 +45,7 @@ _SENSOR_BOUNDS = {
 }
 _UNKNOWN_SENSOR_BOUND = (-1e3, 1e3)
 
-TERMINATION_REASONS = (None, "diverged", "reeled_in", "tumbling")
+TERMINATION_REASONS = (None, "diverged", "reeled_in", "tumbling", "overdeployed")
 """``info["termination_reason"]`` values, indexed by :meth:`RetrievalTask.failure_codes`."""
 
 
@@ -93,6 +93,10 @@ class RetrievalTask:
         Q = I, R = 1, S_f = diag(1, 1, 10, 1), u_d = 0.15, x_f = (0, 0, 0.05, 0).
     min_length : float
         The tether is lost (terminated, ``"reeled_in"``) when Lambda <= min_length.
+    max_length : float
+        Terminated (``"overdeployed"``) when Lambda >= max_length, default 1.5 (30 km): the
+        reel has paid out more tether than it holds. Without it a slack-tension policy drifts
+        outward for the whole episode at an unbounded cost.
     max_libration : float
         Terminated (``"tumbling"``) when |theta| > max_libration [rad], default pi/2.
     termination_penalty : float
@@ -113,6 +117,7 @@ class RetrievalTask:
         u_desired: float = 0.15,
         x_target: Sequence[float] | None = None,
         min_length: float = 0.01,
+        max_length: float = 1.5,
         max_libration: float = 0.5 * math.pi,
         termination_penalty: float = 100.0,
         parameters: TetherParameters | None = None,
@@ -132,6 +137,9 @@ class RetrievalTask:
         self.u_desired = float(u_desired)
         self.x_target = np.array((0.0, 0.0, 0.05, 0.0) if x_target is None else x_target, float)
         self.min_length = float(min_length)
+        self.max_length = float(max_length)
+        if not self.max_length > self.min_length:
+            raise ValueError(f"need max_length > min_length, got {max_length} <= {min_length}")
         self.max_libration = float(max_libration)
         self.termination_penalty = float(termination_penalty)
         self.parameters = TetherParameters() if parameters is None else parameters
@@ -187,8 +195,9 @@ class RetrievalTask:
                 ~np.isfinite(theta + rate + lam + lam_rate),
                 lam <= self.min_length,
                 np.abs(theta) > self.max_libration,
+                lam >= self.max_length,
             ],
-            [1, 2, 3],
+            [1, 2, 3, 4],
             0,
         )
 
@@ -198,7 +207,9 @@ class RetrievalTask:
             return 1
         if lam <= self.min_length:
             return 2
-        return 3 if abs(theta) > self.max_libration else 0
+        if abs(theta) > self.max_libration:
+            return 3
+        return 4 if lam >= self.max_length else 0
 
     def validate_actions(self, action, batch_shape: tuple) -> tuple[np.ndarray, np.ndarray]:
         """Check actions: returns (actions as float array of ``batch_shape``, clipped copy).
@@ -343,8 +354,10 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
             x0 = np.array(options["initial_state"], dtype=float).reshape(4)
         if self.initial_state_std is not None:
             x0 = x0 + self.initial_state_std * self.np_random.standard_normal(4)
-        if not (np.all(np.isfinite(x0)) and x0[2] > self.min_length):
-            raise ValueError(f"initial state must be finite with Lambda > min_length, got {x0}")
+        if not (np.all(np.isfinite(x0)) and self.min_length < x0[2] < self.max_length):
+            raise ValueError(
+                f"initial state must be finite with min_length < Lambda < max_length, got {x0}"
+            )
         self.sensor_suite.reset(sensor_stream)
         self.fault_schedule.reset(fault_stream)
         self._time = 0.0

@@ -2,13 +2,18 @@
 # training environment, `wrappers` are applied in order, `normalize` is VecNormalize's keyword
 # arguments (false to disable). Everything else goes to stable_baselines3.PPO.
 tether_env/RigidTetherRetrieval-v0:
-  n_timesteps: 300000
+  # Measured on this task: reward normalisation (norm_reward) stalls learning at the tumbling
+  # cost (~130 at 500k steps); without it, and with the agent's zero action centred on the hold
+  # tension, the cost falls to ~33-50 by 350-450k steps.
+  n_timesteps: 1000000
   n_envs: 8
   policy: MlpPolicy
   env_kwargs:
     initial_state_std: [0.1, 0.05, 0.05, 0.02]
-  wrappers: [agents.wrappers.TimeFeature]
-  normalize: {norm_obs: true, norm_reward: true}
+  wrappers:
+    - agents.wrappers.TimeFeature
+    - agents.wrappers.CenteredAction: {center: -0.25}
+  normalize: {norm_obs: true, norm_reward: false}
   n_steps: 1024
   batch_size: 256
   n_epochs: 10
@@ -17,16 +22,18 @@ tether_env/RigidTetherRetrieval-v0:
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  n_timesteps: 100000
+  n_timesteps: 300000
   n_envs: 4
   policy: MlpPolicy
   env_kwargs:
     initial_state_std: [0.1, 0.05, 0.05, 0.02]
-  wrappers: [agents.wrappers.TimeFeature]
-  normalize: {norm_obs: true, norm_reward: true}
+  wrappers:
+    - agents.wrappers.TimeFeature
+    - agents.wrappers.CenteredAction: {center: -0.25}
+  normalize: {norm_obs: true, norm_reward: false}
   n_steps: 1024
   batch_size: 256
   n_epochs: 10
@@ -34,4 +41,4 @@ tether_env/FlexibleTetherRetrieval-v0:
   gae_lambda: 0.98
   learning_rate: 0.0003
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}

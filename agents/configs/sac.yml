@@ -5,8 +5,10 @@ tether_env/RigidTetherRetrieval-v0:
   policy: MlpPolicy
   env_kwargs:
     initial_state_std: [0.1, 0.05, 0.05, 0.02]
-  wrappers: [agents.wrappers.TimeFeature]
-  normalize: {norm_obs: true, norm_reward: true}
+  wrappers:
+    - agents.wrappers.TimeFeature
+    - agents.wrappers.CenteredAction: {center: -0.25}
+  normalize: {norm_obs: true, norm_reward: false}
   learning_rate: 0.0003
   buffer_size: 300000
   learning_starts: 5000
@@ -23,8 +25,10 @@ tether_env/FlexibleTetherRetrieval-v0:
   policy: MlpPolicy
   env_kwargs:
     initial_state_std: [0.1, 0.05, 0.05, 0.02]
-  wrappers: [agents.wrappers.TimeFeature]
-  normalize: {norm_obs: true, norm_reward: true}
+  wrappers:
+    - agents.wrappers.TimeFeature
+    - agents.wrappers.CenteredAction: {center: -0.25}
+  normalize: {norm_obs: true, norm_reward: false}
   learning_rate: 0.0003
   buffer_size: 300000
   learning_starts: 5000

@@ -35,6 +35,7 @@ demo: $(STAMP)
 	$(BIN)/python scripts/table1.py
 	mkdir -p results
 	$(BIN)/python scripts/retrieval.py --plot results/fig2.png
+	$(BIN)/python scripts/benchmark.py --quick --out results/
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench.py

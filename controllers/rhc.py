@@ -80,7 +80,7 @@ class RecedingHorizonPolicy:
     Attributes
     ----------
     logs : list of DecisionLog
-        One per sub-environment since construction (``reset_logs`` clears them).
+        One per sub-environment, accumulated over episodes since construction.
     """
 
     def __init__(
@@ -145,9 +145,6 @@ class RecedingHorizonPolicy:
             to_action=task.tension_to_action,
             **options,
         )
-
-    def reset_logs(self) -> None:
-        self.logs = [DecisionLog() for _ in self._subenvs]
 
     def _problem_at(self, observation, time_now):
         if isinstance(self._problem, OptimalControlProblem):

@@ -66,7 +66,7 @@ class RecedingHorizonPolicy:
         ``action_high``.
     action_low, action_high : float or array
         Bounds of the environment's action space (default [-1, 1]).
-    degree, alpha, beta, method, tol, max_iter
+    degree, alpha, beta, method, tol, max_iter, max_tail_ratio
         Solver settings (see :func:`solve_ocp`); ``beta`` defaults to ``alpha``. The defaults,
         N = 30, alpha = beta = 0.94, Newton, are the paper's retrieval settings with our method.
     delay : float or "measured"
@@ -97,6 +97,7 @@ class RecedingHorizonPolicy:
         method: str = "newton",
         tol: float = 1e-7,
         max_iter: int = 50,
+        max_tail_ratio: float = 0.25,
         delay: float | str = 0.0,
         time_unit_seconds: float | None = None,
     ):
@@ -118,6 +119,7 @@ class RecedingHorizonPolicy:
             method=method,
             tol=tol,
             max_iter=max_iter,
+            max_tail_ratio=max_tail_ratio,
         )
         self.delay = delay
         self.time_unit_seconds = time_unit_seconds

@@ -18,17 +18,26 @@ from tether_env.physics.f15 import (
 from tether_env.physics.f15_sensors import SENSOR_SUITES, sensor_layout, sensor_truth
 from tether_env.sensors import SensorBank
 
-__all__ = ["F15FaultEnv", "F15FaultVectorEnv", "action_to_command", "command_to_action"]
+__all__ = [
+    "ACTION_WEIGHT",
+    "TRACKING_ERROR_SCALE",
+    "TRACKING_ERROR_WEIGHT",
+    "F15FaultEnv",
+    "F15FaultVectorEnv",
+    "action_to_command",
+    "command_to_action",
+]
 
 _DEG = np.pi / 180.0
 _PHYSICS_DT = 0.01
 DEFAULT_FAULTS = ({"kind": "locked", "target": "stabilator_left", "onset": (10.0, 20.0)},)
-# Normalised tracking errors (roll, pitch, altitude, airspeed, beta, p, q, r) and their weights.
-_ERROR_SCALE = np.array(
+# The reward's normalised tracking errors (roll, pitch, altitude, airspeed, beta, p, q, r), their
+# weights and the action weight: public, so that controllers can be designed on the same cost.
+TRACKING_ERROR_SCALE = np.array(
     [10 * _DEG, 5 * _DEG, 100.0, 50.0, 5 * _DEG, 30 * _DEG, 10 * _DEG, 10 * _DEG]
 )
-_ERROR_WEIGHT = np.array([1.0, 1.0, 1.0, 0.25, 0.5, 0.1, 0.1, 0.1])
-_ACTION_WEIGHT = 0.01
+TRACKING_ERROR_WEIGHT = np.array([1.0, 1.0, 1.0, 0.25, 0.5, 0.1, 0.1, 0.1])
+ACTION_WEIGHT = 0.01
 _STATE_BOUND = np.array(
     [1e8, 1e8, 1e6, 5e3, 5e3, 5e3, 1, 1, 1, 1, 50, 50, 50, 1, 1, 1, 1, 1, 1], dtype=float
 )
@@ -169,8 +178,8 @@ def _cost(y, x, action, command, action_trim):
         axis=1,
     )
     # A row-wise sum, not a BLAS product, so that a batch of rows equals single rows bitwise.
-    tracking = np.sum((errors / _ERROR_SCALE) ** 2 * _ERROR_WEIGHT, axis=1)
-    return tracking + _ACTION_WEIGHT * np.sum((action - action_trim) ** 2, axis=1)
+    tracking = np.sum((errors / TRACKING_ERROR_SCALE) ** 2 * TRACKING_ERROR_WEIGHT, axis=1)
+    return tracking + ACTION_WEIGHT * np.sum((action - action_trim) ** 2, axis=1)
 
 
 def _envelope_exceeded(y, x, altitude_floor):

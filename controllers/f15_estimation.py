@@ -1,0 +1,549 @@
+"""Joint state and fault estimation on the F-15-like plant: filter models and metrics.
+
+The filters estimate a 16-component flight state in Euler-angle coordinates (north and east are
+dropped: nothing depends on them) together with the effective-deflection gain ``k`` and offset
+``b`` of both stabilator halves, which follow random walks in an augmented state
+(:func:`controllers.filters.augment_with_parameters`). The prior model propagates with one RK4
+step of :class:`~tether_env.physics.f15.F15Plant` over the 0.02 s control period (the truth
+takes two of 0.01 s) and measures with the plant's own measurement function, restricted to the
+channels of a sensor suite.
+
+Euler angles rather than the quaternion: sigma points and EKF perturbations of a quaternion leave
+the unit sphere, and its covariance is singular along the norm. The conversions below are
+analytic (complex-step safe) inside the flight envelope (|bank| < 180°, |pitch| < 90°,
+|heading| < 180°).
+
+:class:`ExcitationSAS` is the control law flown during estimation: a stability augmentation on
+the measured rates and attitude with small stabilator and aileron doublets, which make the
+multiplicative gains ``k`` observable. :func:`summarise_runs` computes the benchmark figures.
+"""
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+from controllers.evaluation import rollout
+from controllers.filters import (
+    ExtendedKalmanFilter,
+    KalmanFilterBase,
+    SquareRootUKF,
+    UnscentedKalmanFilter,
+    augment_with_parameters,
+)
+from tether_env.envs.f15_fault import action_to_command, command_to_action
+from tether_env.physics.f15 import (
+    PARAMETER_NAMES,
+    SURFACE_NAMES,
+    F15Plant,
+    quaternion_from_euler,
+)
+from tether_env.physics.f15_sensors import sensor_layout, sensor_truth
+
+__all__ = [
+    "ESTIMATED_PARAMETERS",
+    "FILTER_KINDS",
+    "FILTER_STATE_NAMES",
+    "WINDOWS",
+    "ExcitationSAS",
+    "F15EstimationModel",
+    "FilterRun",
+    "FlightRecord",
+    "euler_angles",
+    "fly",
+    "run_filter",
+    "summarise_runs",
+    "to_filter_state",
+    "to_plant_state",
+]
+
+_DEG = np.pi / 180.0
+FILTER_STATE_NAMES = (
+    "altitude_ft", "u_fps", "v_fps", "w_fps", "roll_rad", "pitch_rad", "yaw_rad",
+    "p_rad_s", "q_rad_s", "r_rad_s", "power_left", "power_right",
+    "stabilator_left_rad", "stabilator_right_rad", "aileron_rad", "rudder_rad",
+)  # fmt: skip
+ESTIMATED_PARAMETERS = (
+    "k_stabilator_left",
+    "k_stabilator_right",
+    "b_stabilator_left",
+    "b_stabilator_right",
+)
+PARAMETER_INDEX = np.array([PARAMETER_NAMES.index(n) for n in ESTIMATED_PARAMETERS])
+N_FILTER_STATE = len(FILTER_STATE_NAMES)
+N_AUGMENTED = N_FILTER_STATE + len(ESTIMATED_PARAMETERS)
+FILTER_KINDS = ("srukf", "srukf_small_alpha", "ekf", "ukf")
+WINDOWS = ("pre_fault", "transient", "post_fault")
+# The NEES is taken over the flight state the benchmark reports (altitude, body velocity,
+# attitude, rates); power and surface states are nearly deterministic given the commands.
+NEES_STATES = np.arange(10)
+TRANSIENT_S = 5.0
+DETECTION_THRESHOLD = 0.5
+
+# Filter-state indices of the groups reported, and the scale that turns them into report units.
+STATE_GROUPS = {
+    "velocity_fps": ([1, 2, 3], 1.0),
+    "rates_deg_s": ([7, 8, 9], 1.0 / _DEG),
+    "attitude_deg": ([4, 5, 6], 1.0 / _DEG),
+    "altitude_ft": ([0], 1.0),
+}
+PARAMETER_UNITS = {
+    "k_stabilator_left": 1.0,
+    "k_stabilator_right": 1.0,
+    "b_stabilator_left_deg": 1.0 / _DEG,
+    "b_stabilator_right_deg": 1.0 / _DEG,
+}
+
+# One standard deviation of the process noise per 0.02 s step. The prior model is the truth
+# model up to the integration step, so the state noise is small; the fault parameters walk fast
+# enough to follow a lock within about a second.
+_STATE_NOISE = np.array(
+    [2e-3, 1e-3, 1e-3, 1e-3, 1e-6, 1e-6, 1e-6, 5e-6, 5e-6, 5e-6, 1e-6, 1e-6,
+     1e-4, 1e-4, 1e-6, 1e-6]
+)  # fmt: skip
+_PARAMETER_NOISE = np.array([0.02, 0.02, 0.2 * _DEG, 0.2 * _DEG])
+# Prior of the initial state: the environment's perturbation of the trim (uniform, so
+# half-range / sqrt(3)), and small values where the start is exact.
+_INITIAL_STD = np.array(
+    [1.0, 5.0 / np.sqrt(3), 0.1, 0.5, 2.0 * _DEG / np.sqrt(3), 0.5 * _DEG / np.sqrt(3),
+     0.01 * _DEG, *(0.5 * _DEG / np.sqrt(3),) * 3, 1e-3, 1e-3, *(0.01 * _DEG,) * 4]
+)  # fmt: skip
+_INITIAL_PARAMETER_STD = np.array([0.02, 0.02, 0.05 * _DEG, 0.05 * _DEG])
+
+
+def _half_angle_atan2(y, x):
+    """atan2(y, x) as 2 atan(y / (r + x)): analytic (complex step) away from x <= 0, y = 0."""
+    return 2.0 * np.arctan(y / (np.sqrt(x * x + y * y) + x))
+
+
+def euler_angles(quat):
+    """Roll, pitch, yaw of quaternions (K, 4), complex-step safe; the quaternion is normalised
+    with a complex-analytic norm so that its derivative survives."""
+    quat = quat / np.sqrt(np.sum(quat * quat, axis=-1, keepdims=True))
+    q0, q1, q2, q3 = np.moveaxis(quat, -1, 0)
+    roll = _half_angle_atan2(2 * (q0 * q1 + q2 * q3), 1 - 2 * (q1 * q1 + q2 * q2))
+    pitch = np.arcsin(2 * (q0 * q2 - q3 * q1))
+    yaw = _half_angle_atan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2 * q2 + q3 * q3))
+    return roll, pitch, yaw
+
+
+def to_filter_state(x):
+    """Plant states (K, 19) to filter states (K, 16)."""
+    x = np.atleast_2d(x)
+    roll, pitch, yaw = euler_angles(x[:, 6:10])
+    return np.column_stack([x[:, 2], x[:, 3:6], roll, pitch, yaw, x[:, 10:19]])
+
+
+def to_plant_state(xf):
+    """Filter states (K, 16) to plant states (K, 19) at north = east = 0."""
+    xf = np.atleast_2d(xf)
+    quat = quaternion_from_euler(xf[:, 4], xf[:, 5], xf[:, 6])
+    zeros = np.zeros((xf.shape[0], 2), dtype=xf.dtype)
+    return np.column_stack([zeros, xf[:, 0], xf[:, 1:4], quat, xf[:, 7:16]])
+
+
+class F15EstimationModel:
+    """Augmented flight-state and stabilator-fault model of the F-15 for the filters.
+
+    Parameters
+    ----------
+    plant : F15Plant
+        Prior model (the truth's own by default: the mismatch is the integration step).
+    sensors : sequence of Sensor
+        The suite the filter reads (its names select the measurement channels, its noise
+        gives R).
+    trim : TrimResult
+        Trim of the flight condition: initial estimate and the control used in ``hx``.
+    dt : float
+        Filter step (the environment's control period).
+    action_input : bool
+        ``fx`` takes the environment's normalised action (as
+        :class:`~controllers.in_the_loop.FilterInTheLoop` passes it) instead of the physical
+        control.
+
+    Attributes
+    ----------
+    augmented : AugmentedModel
+        ``fx(Z, u)``, ``hx(Z)`` on augmented states Z = [16 flight states, k_L, k_R, b_L, b_R],
+        with Q, x0, P0.
+    R : ndarray
+        Measurement noise covariance of the suite.
+    sensor_names : tuple of str
+    """
+
+    def __init__(
+        self, plant: F15Plant, sensors: Sequence, trim, dt: float = 0.02, action_input=False
+    ):
+        self.plant, self.trim, self.dt = plant, trim, float(dt)
+        self.action_input = action_input
+        self.sensor_names = tuple(s.name for s in sensors)
+        columns = sensor_truth(np.arange(13))
+        self.channels = np.concatenate([np.atleast_1d(columns[name]) for name in self.sensor_names])
+        self.sizes = [s.size for s in sensors]
+        self.R = np.diag(
+            np.concatenate([np.broadcast_to(s.noise_std, (s.size,)) for s in sensors]) ** 2
+        )
+        theta0 = plant.nominal_parameters[PARAMETER_INDEX]
+        self.augmented = augment_with_parameters(
+            self._propagate,
+            self._measure,
+            np.diag(_STATE_NOISE**2),
+            to_filter_state(trim.x)[0],
+            np.diag(_INITIAL_STD**2),
+            theta0,
+            np.diag(_INITIAL_PARAMETER_STD**2),
+            Q_theta=np.diag(_PARAMETER_NOISE**2),
+        )
+
+    def _full_parameters(self, theta):
+        p = np.broadcast_to(self.plant.nominal_parameters, theta.shape[:-1] + (10,))
+        p = p.astype(theta.dtype)
+        p[..., PARAMETER_INDEX] = theta
+        return p
+
+    def _propagate(self, X, u, theta):
+        if self.action_input:
+            u = action_to_command(np.clip(np.asarray(u, dtype=float), -1.0, 1.0), self.plant)
+        x = to_plant_state(X)
+        return to_filter_state(self.plant.step(x, u, self._full_parameters(theta), self.dt))
+
+    def _measure(self, X, theta):
+        x = to_plant_state(X)
+        out = self.plant.outputs(x, self.trim.u)
+        y = np.column_stack(
+            [out["airspeed"], out["alpha"], out["beta"], X[:, 7:10], X[:, 4:7], X[:, 0],
+             out["specific_force"]]
+        )  # fmt: skip
+        return y[:, self.channels]
+
+    def make_filter(self, kind: str) -> KalmanFilterBase:
+        """A fresh filter of one of :data:`FILTER_KINDS` on this model (NaN rows skipped)."""
+        options: dict[str, Any] = {"missing": "skip"}
+        if kind == "srukf":
+            cls = SquareRootUKF
+        elif kind == "srukf_small_alpha":
+            cls, options["alpha"] = SquareRootUKF, 1e-3
+        elif kind == "ekf":
+            cls = ExtendedKalmanFilter
+        elif kind == "ukf":
+            cls = UnscentedKalmanFilter
+        else:
+            raise ValueError(f"kind must be one of {FILTER_KINDS}, got {kind!r}")
+        return self.augmented.make_filter(cls, self.R, **options)
+
+    def make_filterpy(self):
+        """FilterPy's UKF on the same model (α = 1, β = 2, κ = 0), one model call per point."""
+        from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+        model = self.augmented
+        points = MerweScaledSigmaPoints(N_AUGMENTED, 1.0, 2.0, 0.0)
+        reference = UnscentedKalmanFilter(
+            N_AUGMENTED,
+            len(self.channels),
+            self.dt,
+            hx=lambda z: model.hx(z[None])[0],
+            fx=lambda z, dt, u: model.fx(z[None], u)[0],
+            points=points,
+        )
+        reference.x, reference.P = model.x0.copy(), model.P0.copy()
+        reference.Q, reference.R = model.Q.copy(), self.R.copy()
+        # FilterPy's update uses the sigma points of the last predict; before the first one,
+        # draw them from the prior (as our filters do at every update).
+        reference.sigmas_f = points.sigma_points(reference.x, reference.P)
+        return reference
+
+    def truth(self, states, params):
+        """Augmented truth (K, 20) from plant states (K, 19) and plant parameters (K, 10)."""
+        return np.column_stack([to_filter_state(states), np.atleast_2d(params)[:, PARAMETER_INDEX]])
+
+    def measurement(self, observation, fresh):
+        """The filter's measurement: the observation with the channels of stale sensors NaN."""
+        z = np.array(observation, dtype=float)
+        z[~np.repeat(np.asarray(fresh, dtype=bool), self.sizes)] = np.nan
+        return z
+
+
+class ExcitationSAS:
+    """Stability augmentation with doublets, flown while the filters estimate (SB3 ``predict``).
+
+    On the measured signals only: stabilator = trim + 0.5 q + 1.0 (θ − θ_ref), with θ_ref the
+    trim pitch plus 0.002 rad per ft of altitude error (clipped to ±3°); aileron = −0.3 p −
+    0.5 φ; rudder = 0.5 r; throttle = trim − 0.005 per ft/s of airspeed error (gains in rad per
+    rad, rad/s and ft). Excitation, every 4 s: a stabilator doublet ±1° (0.5 s each side) from
+    0.5 s into the period and an aileron doublet ±2° from 2.5 s. The same schedule in every seed.
+
+    Parameters
+    ----------
+    plant : F15Plant
+    trim : TrimResult
+    sensors : sequence of Sensor
+        Suite of the observations (it needs airspeed, body_rates, attitude, altitude).
+    dt : float
+        Control period (the clock advances by it per call).
+    """
+
+    def __init__(self, plant: F15Plant, trim, sensors: Sequence, dt: float = 0.02):
+        self.plant, self.trim, self.dt = plant, trim, float(dt)
+        self._slices = sensor_layout(sensors)
+        _, self._pitch_trim, _ = (float(a[0]) for a in euler_angles(trim.x[None, 6:10]))
+        self.time = 0.0
+
+    def doublets(self, t: float) -> tuple[float, float]:
+        """Stabilator and aileron excitation (rad) at time t."""
+        phase = t % 4.0
+
+        def doublet(start, amplitude):
+            if start <= phase < start + 0.5:
+                return amplitude
+            if start + 0.5 <= phase < start + 1.0:
+                return -amplitude
+            return 0.0
+
+        return doublet(0.5, 1.0 * _DEG), doublet(2.5, 2.0 * _DEG)
+
+    def command(self, observation, t: float) -> np.ndarray:
+        """Physical control (5,) from one observation."""
+        s, trim = self._slices, self.trim
+        p, q, r = observation[s["body_rates"]]
+        roll, pitch, _ = observation[s["attitude"]]
+        altitude_error = observation[s["altitude"]][0] - trim.x[2]
+        speed_error = observation[s["airspeed"]][0] - np.linalg.norm(trim.x[3:6])
+        pitch_ref = self._pitch_trim + np.clip(-0.002 * altitude_error, -3 * _DEG, 3 * _DEG)
+        stab_doublet, aileron_doublet = self.doublets(t)
+        stabilator = trim.stabilator + 0.5 * q + 1.0 * (pitch - pitch_ref) + stab_doublet
+        aileron = -0.3 * p - 0.5 * roll + aileron_doublet
+        throttle = np.clip(trim.throttle - 0.005 * speed_error, 0.0, 1.0)
+        return np.array([stabilator, stabilator, aileron, 0.5 * r, throttle])
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        if episode_start is not None and np.any(episode_start):
+            self.time = 0.0
+        action = command_to_action(self.command(np.asarray(observation), self.time), self.plant)
+        self.time += self.dt
+        return np.clip(action, -1.0, 1.0).astype(np.float32), state
+
+
+@dataclass
+class FlightRecord:
+    """One episode flown with :class:`ExcitationSAS`: what every filter is run on.
+
+    ``observations``, ``fresh`` (per sensor), ``states``, ``params`` and ``t`` have one row per
+    observation (T + 1); ``commands`` (the physical control applied) one per step (T).
+    """
+
+    t: np.ndarray
+    observations: np.ndarray
+    fresh: np.ndarray
+    commands: np.ndarray
+    states: np.ndarray
+    params: np.ndarray
+    onset: float
+    terminated: bool
+
+    def head(self, n_steps: int) -> "FlightRecord":
+        """The record of the first ``n_steps`` steps."""
+        rows = slice(0, n_steps + 1)
+        return FlightRecord(
+            self.t[rows], self.observations[rows], self.fresh[rows], self.commands[:n_steps],
+            self.states[rows], self.params[rows], self.onset, self.terminated,
+        )  # fmt: skip
+
+
+def fly(env, seed: int, sas: ExcitationSAS) -> FlightRecord:
+    """Fly one episode of an :class:`~tether_env.envs.f15_fault.F15FaultEnv` with the SAS."""
+    episode = rollout(env, sas, seed=seed)
+    infos = episode.infos
+    plant = env.unwrapped.plant
+    params = np.array(
+        [
+            [*(i["fault"]["k"][s] for s in SURFACE_NAMES),
+             *(i["fault"]["b"][s] for s in SURFACE_NAMES),
+             *i["fault"]["wing_damage"]]
+            for i in infos
+        ]
+    )  # fmt: skip
+    return FlightRecord(
+        t=np.array([i["t"] for i in infos]),
+        observations=np.array(episode.observations),
+        fresh=np.array([i["sensor_fresh"] for i in infos]),
+        commands=action_to_command(np.clip(np.array(episode.actions), -1, 1), plant),
+        states=np.array([i["state"] for i in infos]),
+        params=params,
+        onset=float(infos[0]["fault"]["faults"][0]["onset"]),
+        terminated=episode.terminated,
+    )
+
+
+@dataclass
+class FilterRun:
+    """A filter's estimates over one :class:`FlightRecord` and what went wrong."""
+
+    t: np.ndarray
+    onset: float
+    estimates: np.ndarray
+    errors: np.ndarray
+    nees: np.ndarray
+    std: np.ndarray | None = None
+    nis: list = field(default_factory=list)
+    step_ms: list = field(default_factory=list)
+    fallbacks: int = 0
+    diverged: bool = False
+
+
+def run_filter(filt, model: F15EstimationModel, record: FlightRecord, filterpy: bool = False):
+    """Run a filter (ours, or FilterPy's with ``filterpy=True``) over a record.
+
+    A filter diverges when it raises (a non-finite model value, a failed repair) or when its
+    velocity error exceeds 50 ft/s or its attitude error 10°; the run stops there.
+    """
+    truth = model.truth(record.states, record.params)
+    n_steps = len(record.t)
+    estimates = np.full((n_steps, N_AUGMENTED), np.nan)
+    nees = np.full(n_steps, np.nan)
+    run = FilterRun(record.t, record.onset, estimates, truth * np.nan, nees, estimates.copy())
+    for i in range(n_steps):
+        z = model.measurement(record.observations[i], record.fresh[i])
+        start = time.perf_counter()
+        try:
+            if i > 0:
+                if filterpy:
+                    filt.predict(u=record.commands[i - 1])
+                else:
+                    filt.predict(record.commands[i - 1])
+            if filterpy:
+                if np.all(np.isfinite(z)):
+                    filt.update(z)
+                    run.nis.append(float(filt.mahalanobis**2) / z.size)
+                elif np.any(np.isfinite(z)):
+                    raise ValueError("FilterPy needs all sensors fresh together")
+            elif np.any(np.isfinite(z)):
+                filt.update(z)
+                run.nis.append(filt.nis / np.count_nonzero(np.isfinite(z)))
+        except (ValueError, np.linalg.LinAlgError):
+            run.diverged = True
+            break
+        run.step_ms.append(1e3 * (time.perf_counter() - start))
+        x, P = np.array(filt.x), np.array(filt.P)
+        estimates[i] = x
+        run.std[i] = np.sqrt(np.clip(np.diagonal(P), 0.0, None))
+        error = x - truth[i]
+        run.errors[i] = error
+        e = error[NEES_STATES]
+        try:
+            nees[i] = e @ np.linalg.solve(P[np.ix_(NEES_STATES, NEES_STATES)], e)
+        except np.linalg.LinAlgError:
+            nees[i] = np.inf
+        if np.linalg.norm(error[1:4]) > 50.0 or np.max(np.abs(error[4:7])) > 10 * _DEG:
+            run.diverged = True
+            break
+    if not filterpy:
+        run.fallbacks = filt.stats.fallbacks
+    return run
+
+
+def _window_masks(t, onset):
+    return {
+        "pre_fault": t < onset,
+        "transient": (t >= onset) & (t < onset + TRANSIENT_S),
+        "post_fault": t >= onset + TRANSIENT_S,
+    }
+
+
+def _rmse(runs, columns, scale):
+    out = {}
+    for window in WINDOWS:
+        squares = [
+            (run.errors[_window_masks(run.t, run.onset)[window]][:, columns] * scale) ** 2
+            for run in runs
+        ]
+        values = np.concatenate([s.ravel() for s in squares])
+        values = values[np.isfinite(values)]
+        out[window] = float(np.sqrt(values.mean())) if values.size else None
+    return out
+
+
+def _alpha_errors(run):
+    est, err = run.estimates[:, 1:4], run.errors[:, 1:4]
+    true = est - err
+    return np.arctan2(est[:, 2], est[:, 0]) - np.arctan2(true[:, 2], true[:, 0])
+
+
+def summarise_runs(runs: Sequence[FilterRun]) -> dict:
+    """Benchmark figures of one filter over the runs of one scenario (a JSON-ready dict).
+
+    - ``rmse``: per state group (velocity, rates, attitude, altitude, α) and per fault parameter,
+      per window (pre-fault, the 5 s transient after onset, post-fault); over every run, step and
+      component of the group.
+    - ``anees``: per window, the mean over steps of the Monte Carlo average NEES / n of the
+      n = 10 flight states (altitude, u, v, w, roll, pitch, yaw, p, q, r);
+      ``anees_band``: its two-sided 95 % χ² band for N runs, [χ²(0.025), χ²(0.975)] / (N n)
+      with N n degrees of freedom; ``share_in_band``: per window, the share of runs whose own
+      time-averaged NEES / n lies in that band (lenient for one run: time-averaging narrows it).
+    - ``anis``: mean NIS per measured channel over every update (1 for a consistent filter).
+    - ``t_detect_s``: time from onset to the first k̂ of the left stabilator below 0.5 (median,
+      max over detected runs, and the count missed); ``false_alarms``: runs in which any
+      estimated stabilator k fell below 0.5 before the onset.
+    - ``ms_per_step``: wall time of predict + update (median, p95); ``fallbacks``: numerical
+      fallbacks counted by the filter; ``divergences``: runs that diverged (see
+      :func:`run_filter`).
+    """
+    n_runs = len(runs)
+    rmse = {name: _rmse(runs, cols, scale) for name, (cols, scale) in STATE_GROUPS.items()}
+    alpha_runs = [
+        FilterRun(r.t, r.onset, r.estimates, _alpha_errors(r)[:, None], r.nees) for r in runs
+    ]
+    rmse["alpha_deg"] = _rmse(alpha_runs, [0], 1.0 / _DEG)
+    for j, (name, scale) in enumerate(PARAMETER_UNITS.items()):
+        rmse[name] = _rmse(runs, [N_FILTER_STATE + j], scale)
+
+    dof = n_runs * NEES_STATES.size
+    band = [float(scipy.stats.chi2.ppf(q, dof) / dof) for q in (0.025, 0.975)]
+    anees, share = {}, {}
+    for window in WINDOWS:
+        per_run = [r.nees[_window_masks(r.t, r.onset)[window]] for r in runs]
+        per_run = [v[np.isfinite(v)] / NEES_STATES.size for v in per_run]
+        length = min((len(v) for v in per_run), default=0)
+        if length == 0:
+            anees[window], share[window] = None, None
+            continue
+        average = np.mean([v[:length] for v in per_run], axis=0)
+        anees[window] = float(average.mean())
+        inside = [band[0] <= v.mean() <= band[1] for v in per_run if len(v)]
+        share[window] = float(np.mean(inside))
+
+    detections, missed, false_alarms = [], 0, 0
+    for r in runs:
+        k_hat = r.estimates[:, N_FILTER_STATE : N_FILTER_STATE + 2]
+        before = r.t < r.onset
+        if np.any(k_hat[before] < DETECTION_THRESHOLD):
+            false_alarms += 1
+        alarm = np.flatnonzero(~before & (k_hat[:, 0] < DETECTION_THRESHOLD))
+        if alarm.size:
+            detections.append(float(r.t[alarm[0]] - r.onset))
+        else:
+            missed += 1
+    steps = np.concatenate([r.step_ms for r in runs])
+    nis = np.concatenate([r.nis for r in runs]) if runs else np.empty(0)
+    return {
+        "seeds": n_runs,
+        "rmse": rmse,
+        "anees": anees,
+        "anees_band": band,
+        "share_in_band": share,
+        "anis": float(np.mean(nis)) if nis.size else None,
+        "t_detect_s": {
+            "median": float(np.median(detections)) if detections else None,
+            "max": float(np.max(detections)) if detections else None,
+            "missed": missed,
+        },
+        "false_alarms": false_alarms,
+        "ms_per_step": {
+            "median": float(np.median(steps)),
+            "p95": float(np.percentile(steps, 95)),
+        },
+        "fallbacks": int(sum(r.fallbacks for r in runs)),
+        "divergences": int(sum(r.diverged for r in runs)),
+    }

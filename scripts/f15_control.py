@@ -1,0 +1,266 @@
+"""Filter-in-the-loop control of the F-15 through a stabilator fault: three controllers.
+
+On ``tether_env/F15Fault-v0`` (hold attitude and altitude; full sensors at 50 Hz), over the
+same seeds:
+
+1. ``lqr``: the fault-unaware LQR designed at trim, fed by the SR-UKF's state estimate.
+2. ``adaptive_rhc``: receding-horizon control with the pseudospectral solver (Newton) on the
+   linear model with the SR-UKF's current fault estimate (horizon 1 s, N = 10, 50 Hz).
+3. ``oracle_rhc``: the same controller fed the true state and the true fault.
+
+(:mod:`controllers.f15_control`). Faults: ``locked`` (the left stabilator freezes where it is,
+the environment's default fault) and ``hard_over`` (it runs to +5°), at a time drawn uniformly
+in [8, 12] s. Reports per controller: the environment's tracking cost per step before and after
+the onset, the loss-of-control rate, the control effort (mean |a − a_trim|² per step), the
+recovery time (from onset until |roll| < 2°, |pitch error| < 1° and |altitude error| < 50 ft
+hold to the end), and the latency of each decision (filter + controller) with the misses of the
+20 ms deadline, plus the solver's own latency and its failures.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from controllers.threads import pin_single_thread
+from tether_env.physics.f15 import euler_from_quaternion
+
+_DEG = np.pi / 180.0
+DEADLINE_S = 0.02
+FAULTS = {
+    "locked": {"kind": "locked", "target": "stabilator_left"},
+    "hard_over": {"kind": "hard_over", "target": "stabilator_left", "value": 5.0 * _DEG},
+}
+ONSET_S = (8.0, 12.0)
+CONTROLLERS = ("lqr", "adaptive_rhc", "oracle_rhc")
+
+
+class TimedPolicy:
+    """Records the wall time of every ``predict`` of the wrapped policy."""
+
+    def __init__(self, policy):
+        self.policy = policy
+        self.latency = []
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        start = time.perf_counter()
+        out = self.policy.predict(observation, state, episode_start, deterministic)
+        self.latency.append(time.perf_counter() - start)
+        return out
+
+
+def make_controller(name, env):
+    """(policy, environment to run it on, RHC or None, filter wrapper or None)."""
+    from controllers.f15_control import (
+        FaultAdaptiveRHC,
+        LinearF15Model,
+        PrivilegedObservation,
+        TrimLQRPolicy,
+    )
+    from controllers.f15_estimation import F15EstimationModel
+    from controllers.in_the_loop import FilterInTheLoop
+
+    model = LinearF15Model(env.plant, env.trim)
+    estimator = F15EstimationModel(
+        env.plant, env.config["sensors"], env.trim, dt=env.dt, action_input=True
+    )
+    if name == "oracle_rhc":
+        rhc = FaultAdaptiveRHC(model, control_dt=env.dt)
+        return rhc, PrivilegedObservation(env), rhc, None
+    inner = TrimLQRPolicy(model) if name == "lqr" else FaultAdaptiveRHC(model, control_dt=env.dt)
+    looped = FilterInTheLoop(inner, lambda: estimator.make_filter("srukf"))
+    return looped, env, (inner if name == "adaptive_rhc" else None), looped
+
+
+def episode_metrics(episode, env, onset):
+    """Figures of one episode (see the module docstring)."""
+    t = episode.info_array("t")[1:]
+    cost = -np.array(episode.rewards)
+    if episode.terminated:
+        cost[-1] -= env.config["crash_penalty"]
+    states = episode.info_array("state")[1:]
+    command = episode.info_array("command")[1:]
+    roll, pitch, _ = euler_from_quaternion(states[:, 6:10])
+    inside = (
+        (np.abs(roll - command[:, 0]) < 2 * _DEG)
+        & (np.abs(pitch - command[:, 1]) < 1 * _DEG)
+        & (np.abs(states[:, 2] - command[:, 2]) < 50.0)
+    )
+    after = t >= onset
+    outside_after = np.flatnonzero(after & ~inside)
+    if episode.terminated:
+        recovery = None
+    elif outside_after.size == 0:
+        recovery = 0.0
+    elif outside_after[-1] == len(t) - 1:
+        recovery = None
+    else:
+        recovery = float(t[outside_after[-1] + 1] - onset)
+    actions = np.array(episode.actions, dtype=float)
+    effort = np.sum((np.clip(actions, -1, 1) - env.action_trim) ** 2, axis=1)
+    return {
+        "cost_pre_fault": float(cost[~after].mean()) if np.any(~after) else None,
+        "cost_post_fault": float(cost[after].mean()) if np.any(after) else None,
+        "lost": bool(episode.terminated),
+        "effort": float(effort.mean()),
+        "recovery_s": recovery,
+    }
+
+
+def _stats(values):
+    values = [v for v in values if v is not None]
+    if not values:
+        return None
+    return {"mean": float(np.mean(values)), "std": float(np.std(values)), "n": len(values)}
+
+
+def _latency(seconds):
+    ms = 1e3 * np.asarray(seconds)
+    return {
+        "median": float(np.median(ms)),
+        "p95": float(np.percentile(ms, 95)),
+        "max": float(ms.max()),
+        "deadline_misses": int(np.sum(ms > 1e3 * DEADLINE_S)),
+        "decisions": int(ms.size),
+    }
+
+
+def run_controller(name, fault, seeds, episode_time, onset=ONSET_S):
+    from controllers.evaluation import rollout
+    from tether_env.envs.f15_fault import F15FaultEnv
+
+    faults = [dict(FAULTS[fault], onset=tuple(onset))]
+    env = F15FaultEnv(episode_time=episode_time, faults=faults)
+    policy, run_env, rhc, looped = make_controller(name, env)
+    timed = TimedPolicy(policy)
+    per_seed, traces = [], []
+    for seed in seeds:
+        episode = rollout(run_env, timed, seed=seed)
+        onset = float(episode.infos[0]["fault"]["faults"][0]["onset"])
+        per_seed.append(episode_metrics(episode, env, onset))
+        traces.append((episode.info_array("t"), episode.info_array("state"), onset))
+    out = {
+        "cost_pre_fault": _stats([m["cost_pre_fault"] for m in per_seed]),
+        "cost_post_fault": _stats([m["cost_post_fault"] for m in per_seed]),
+        "loss_of_control_rate": float(np.mean([m["lost"] for m in per_seed])),
+        "control_effort": _stats([m["effort"] for m in per_seed]),
+        "recovery_s": _stats([m["recovery_s"] for m in per_seed]),
+        "not_recovered": int(sum(m["recovery_s"] is None for m in per_seed)),
+        "decision_latency_ms": _latency(timed.latency),
+        "per_seed": per_seed,
+    }
+    if rhc is not None:
+        latency = np.concatenate([log.latency for log in rhc.rhc.logs])
+        out["solver_latency_ms"] = _latency(latency)
+        out["solver_failures"] = int(sum(log.failures for log in rhc.rhc.logs))
+        out["solver_fallbacks"] = int(sum(log.fallbacks for log in rhc.rhc.logs))
+        out["model_rebuilds"] = rhc.rebuilds
+    if looped is not None:
+        out["filter_fallbacks"] = looped.stats.fallbacks
+    return out, traces
+
+
+def print_table(fault, results, file=sys.stdout):
+    print(f"\nFault: {fault} left stabilator", file=file)
+    print(
+        f"{'controller':13} {'cost pre':>9} {'cost post':>10} {'lost':>5} {'effort':>8} "
+        f"{'recov s':>8} {'lat med':>8} {'lat p95':>8} {'lat max':>8} {'miss':>5} {'fail':>5}",
+        file=file,
+    )
+    for name, r in results.items():
+        lat = r["decision_latency_ms"]
+
+        def mean(key, r=r):
+            return "-" if r[key] is None else f"{r[key]['mean']:.3g}"
+
+        print(
+            f"{name:13} {mean('cost_pre_fault'):>9} {mean('cost_post_fault'):>10} "
+            f"{r['loss_of_control_rate']:5.2f} {mean('control_effort'):>8} "
+            f"{mean('recovery_s'):>8} {lat['median']:8.2f} {lat['p95']:8.2f} {lat['max']:8.2f} "
+            f"{lat['deadline_misses']:5d} {r.get('solver_failures', 0):5d}",
+            file=file,
+        )
+    print(
+        "cost: the environment's tracking cost per step (mean over seeds); lat: ms per decision "
+        "(filter + controller); miss: decisions over 20 ms; fail: solver failures.",
+        file=file,
+    )
+
+
+def plot(traces, directory):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    for fault, by_controller in traces.items():
+        fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+        for name, runs in by_controller.items():
+            t, states, onset = runs[0]
+            roll, pitch, _ = euler_from_quaternion(states[:, 6:10])
+            axes[0].plot(t, np.degrees(roll), label=name)
+            axes[1].plot(t, np.degrees(pitch))
+            axes[2].plot(t, states[:, 2] - states[0, 2])
+        for ax, label in zip(
+            axes, ("roll (deg)", "pitch (deg)", "altitude change (ft)"), strict=True
+        ):
+            ax.axvline(onset, color="k", ls=":")
+            ax.set_ylabel(label)
+        axes[0].legend(fontsize=8)
+        axes[-1].set_xlabel("time (s)")
+        fig.suptitle(f"{fault} left stabilator, first seed")
+        fig.tight_layout()
+        fig.savefig(out / f"f15_control_{fault}.png", dpi=90)
+        plt.close(fig)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--seeds", type=int, default=10, help="episodes per controller")
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--episode-time", type=float, default=30.0, help="s (%(default)s)")
+    parser.add_argument("--faults", nargs="+", default=list(FAULTS), choices=list(FAULTS))
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
+    parser.add_argument(
+        "--onset", nargs=2, type=float, default=ONSET_S, help="fault onset range (s)"
+    )
+    parser.add_argument(
+        "--json", nargs="?", const="-", metavar="FILE", help="write JSON (to stdout without FILE)"
+    )
+    parser.add_argument("--plot", metavar="DIR", help="write PNG figures to DIR")
+    args = parser.parse_args(argv)
+    pin_single_thread()
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    results, traces = {}, {}
+    for fault in args.faults:
+        results[fault], traces[fault] = {}, {}
+        for name in args.controllers:
+            results[fault][name], traces[fault][name] = run_controller(
+                name, fault, seeds, args.episode_time, args.onset
+            )
+    table_out = sys.stderr if args.json == "-" else sys.stdout
+    for fault, by_controller in results.items():
+        print_table(fault, by_controller, file=table_out)
+    document = {
+        "seeds": seeds,
+        "episode_time_s": args.episode_time,
+        "onset_s": list(args.onset),
+        "faults": results,
+    }
+    if args.json == "-":
+        print(json.dumps(document, indent=1))
+    elif args.json:
+        Path(args.json).write_text(json.dumps(document, indent=1))
+    if args.plot:
+        plot(traces, args.plot)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,168 @@
+"""F-15 fault estimation: coordinates, the filters on the aircraft model, metrics, the script."""
+
+import json
+
+import numpy as np
+import pytest
+import scipy.stats
+from script_loading import load_script
+
+from controllers.f15_estimation import (
+    N_AUGMENTED,
+    N_FILTER_STATE,
+    ExcitationSAS,
+    F15EstimationModel,
+    FilterRun,
+    euler_angles,
+    fly,
+    run_filter,
+    summarise_runs,
+    to_filter_state,
+    to_plant_state,
+)
+from controllers.numdiff import jacobian
+from tether_env.envs.f15_fault import F15FaultEnv
+from tether_env.physics.f15 import euler_from_quaternion, quaternion_from_euler
+
+_DEG = np.pi / 180.0
+
+
+@pytest.fixture(scope="module")
+def flight():
+    """1.6 s of scenario A with the fault at 0.6 s, flown with the excitation SAS."""
+    env = F15FaultEnv(
+        episode_time=1.6, faults=[{"kind": "locked", "target": "stabilator_left", "onset": 0.6}]
+    )
+    suite = env.config["sensors"]
+    model = F15EstimationModel(env.plant, suite, env.trim, dt=env.dt)
+    record = fly(env, 3, ExcitationSAS(env.plant, env.trim, suite, dt=env.dt))
+    return model, record
+
+
+def test_euler_coordinates_round_trip_and_agree_with_the_plant():
+    rng = np.random.default_rng(0)
+    angles = rng.uniform([-1.2, -1.2, -3.0], [1.2, 1.2, 3.0], size=(50, 3))
+    quat = quaternion_from_euler(*angles.T)
+    ours = np.column_stack(euler_angles(quat))
+    np.testing.assert_allclose(ours, angles, atol=1e-12)
+    np.testing.assert_allclose(ours, np.column_stack(euler_from_quaternion(quat)), atol=1e-12)
+    x = np.zeros((50, 19))
+    x[:, 2:6] = rng.normal(size=(50, 4))
+    x[:, 6:10] = quat
+    x[:, 10:19] = rng.normal(size=(50, 9))
+    back = to_plant_state(to_filter_state(x))
+    np.testing.assert_allclose(back[:, 2:], x[:, 2:], atol=1e-12)
+
+
+def test_euler_conversion_is_complex_step_exact_even_off_the_unit_sphere():
+    """The complex step must see the normalisation: compare with central differences."""
+    quat = 1.3 * quaternion_from_euler(0.3, -0.2, 0.5)[None]
+
+    def fun(q):
+        return np.column_stack(euler_angles(q))
+
+    complex_step = jacobian(fun, quat, method="complex")
+    central = jacobian(fun, quat, method="central")
+    np.testing.assert_allclose(complex_step, central, atol=1e-8)
+
+
+def test_filterpy_ukf_equals_square_root_filter_on_the_aircraft(flight):
+    pytest.importorskip("filterpy")
+    model, record = flight
+    head = record.head(12)
+    ours = run_filter(model.make_filter("srukf"), model, head)
+    peer = run_filter(model.make_filterpy(), model, head, filterpy=True)
+    assert not ours.diverged and not peer.diverged
+    scale = np.maximum(1.0, np.abs(ours.estimates))
+    assert np.max(np.abs(peer.estimates - ours.estimates) / scale) < 1e-9
+    np.testing.assert_allclose(peer.nis, ours.nis, rtol=1e-7)
+
+
+def test_ekf_and_square_root_filters_track_the_lock(flight):
+    model, record = flight
+    runs = {kind: run_filter(model.make_filter(kind), model, record) for kind in ("srukf", "ekf")}
+    for run in runs.values():
+        assert not run.diverged
+        after = record.t > record.onset + 0.6
+        assert np.all(run.estimates[after, N_FILTER_STATE] < 0.5)  # k of the left stabilator
+        assert np.all(run.estimates[record.t < record.onset, N_FILTER_STATE] > 0.5)
+        velocity_error = np.linalg.norm(run.errors[:, 1:4], axis=1)
+        assert velocity_error.max() < 2.0
+    assert runs["srukf"].fallbacks == 0
+
+
+def _synthetic_run(rng, steps=600, onset=4.0, dt=0.02, detect_at=None, std=None):
+    t = np.arange(steps) * dt
+    std = np.full(N_AUGMENTED, 0.1) if std is None else std
+    errors = rng.normal(size=(steps, N_AUGMENTED)) * std
+    estimates = np.zeros((steps, N_AUGMENTED))
+    estimates[:, 1] = 700.0
+    estimates[:, N_FILTER_STATE : N_FILTER_STATE + 2] = 1.0
+    if detect_at is not None:
+        estimates[t >= detect_at, N_FILTER_STATE] = 0.1
+    nees = np.sum((errors[:, :10] / std[:10]) ** 2, axis=1)
+    return FilterRun(t, onset, estimates + errors, errors, nees, std, nis=[1.0], step_ms=[1.0])
+
+
+def test_summary_of_a_consistent_filter_against_closed_forms():
+    rng = np.random.default_rng(1)
+    runs = [_synthetic_run(rng, detect_at=4.5) for _ in range(20)]
+    summary = summarise_runs(runs)
+    # RMSE of N(0, 0.1^2) errors over the group's components and steps.
+    pre = np.concatenate([r.errors[r.t < 4.0][:, 1:4].ravel() for r in runs])
+    assert summary["rmse"]["velocity_fps"]["pre_fault"] == pytest.approx(np.sqrt(np.mean(pre**2)))
+    assert summary["rmse"]["velocity_fps"]["pre_fault"] == pytest.approx(0.1, rel=0.05)
+    dof = 20 * 10
+    assert summary["anees_band"] == pytest.approx(
+        [scipy.stats.chi2.ppf(0.025, dof) / dof, scipy.stats.chi2.ppf(0.975, dof) / dof]
+    )
+    for window in ("pre_fault", "transient", "post_fault"):
+        assert summary["anees"][window] == pytest.approx(1.0, abs=0.05)
+        assert summary["share_in_band"][window] == 1.0
+    assert summary["t_detect_s"]["median"] == pytest.approx(0.5, abs=1e-9)
+    assert summary["t_detect_s"]["missed"] == 0 and summary["false_alarms"] == 0
+
+
+def test_summary_counts_false_alarms_misses_and_overconfidence():
+    rng = np.random.default_rng(2)
+    runs = [_synthetic_run(rng, detect_at=2.0), _synthetic_run(rng)]
+    for run in runs:
+        run.nees = 4.0 * run.nees  # covariance 4x too small
+    summary = summarise_runs(runs)
+    assert summary["false_alarms"] == 1
+    assert summary["t_detect_s"]["missed"] == 1
+    assert summary["anees"]["pre_fault"] == pytest.approx(4.0, rel=0.1)
+    assert summary["share_in_band"]["pre_fault"] == 0.0
+
+
+@pytest.mark.slow
+def test_estimation_script_figures_on_one_seed(tmp_path):
+    out = tmp_path / "estimation.json"
+    load_script("estimation.py").main(
+        ["--seeds", "1", "--episode-time", "2.6", "--onset", "1.2", "1.2",
+         "--filterpy-steps", "8", "--json", str(out)],
+    )  # fmt: skip
+    document = json.loads(out.read_text())
+    assert set(document["scenarios"]) == {"A", "B"}
+    keys = {
+        "rmse", "anees", "anees_band", "share_in_band", "t_detect_s", "false_alarms",
+        "ms_per_step", "fallbacks", "divergences",
+    }  # fmt: skip
+    for name, scenario in document["scenarios"].items():
+        filters = scenario["filters"]
+        expected = {"srukf", "srukf_small_alpha", "ekf", "ukf"}
+        if "filterpy_ukf" in filters:
+            expected.add("filterpy_ukf")
+            assert scenario["filterpy_vs_srukf"]["max_relative_difference"] < 1e-9
+            assert scenario["filterpy_vs_srukf"]["slowdown_median"] > 3.0
+        assert set(filters) == expected
+        for kind, entry in filters.items():
+            assert keys <= set(entry), (name, kind)
+            assert set(entry["ms_per_step"]) == {"median", "p95"}
+            assert {"velocity_fps", "alpha_deg", "k_stabilator_left"} <= set(entry["rmse"])
+            assert entry["divergences"] == 0
+        sr = filters["srukf"]
+        assert sr["fallbacks"] == 0
+        assert sr["false_alarms"] == 0
+        assert sr["t_detect_s"]["missed"] == 0 and sr["t_detect_s"]["median"] < 1.0
+        assert sr["rmse"]["velocity_fps"]["pre_fault"] < 0.5

@@ -1,10 +1,13 @@
-"""Train a stable-baselines3 agent on one of the project's environments.
+"""Train stable-baselines3 agents on one of the project's environments.
 
 Hyperparameters, environment arguments and wrappers come from agents/configs/<algo>.yml (keyed by
 environment id). Evaluates on the fixed evaluation seeds every --eval-freq steps, checkpoints
-atomically, logs to TensorBoard (<out>/tb), and resumes from <out> when run again.
+atomically, logs to TensorBoard (<out>/tb), and resumes from <out> when run again. Several
+training seeds run as parallel tasks: a local process pool (default) or Ray.
 
     python scripts/train.py --algo ppo --env tether_env/RigidTetherRetrieval-v0 --seed 0
+    python scripts/train.py --algo ppo --env tether_env/RigidTetherRetrieval-v0 --seed 0 1 2 \\
+        --backend ray
 """
 
 import argparse
@@ -22,10 +25,16 @@ def main(argv=None):
     parser.add_argument(
         "--env", required=True, help="environment id, e.g. tether_env/RigidTetherRetrieval-v0"
     )
-    parser.add_argument("--seed", type=int, default=0, help="training seed (default: 0)")
+    parser.add_argument(
+        "--seed", type=int, nargs="+", default=[0], help="training seed(s) (default: 0)"
+    )
     parser.add_argument("--timesteps", type=int, help="total steps (default: the config's)")
     parser.add_argument("--config", help="hyperparameter YAML (default: agents/configs/ALGO.yml)")
-    parser.add_argument("--out", help="run directory (default: runs/ALGO/ENV/seedSEED)")
+    parser.add_argument(
+        "--out",
+        help="run directory, or with several seeds the parent of seed<k>/ "
+        "(default: runs/ALGO/ENV/seed<k>)",
+    )
     parser.add_argument("--eval-freq", type=int, default=20_000, help="steps between evaluations")
     parser.add_argument(
         "--eval-episodes",
@@ -33,26 +42,62 @@ def main(argv=None):
         default=5,
         help="evaluation seeds used (the first K of agents.training.EVAL_SEEDS)",
     )
+    parser.add_argument(
+        "--backend", choices=("local", "ray"), default="local", help="for several seeds"
+    )
+    parser.add_argument("--address", help="address of an existing Ray cluster")
+    parser.add_argument("--workers", type=int, default=2, help="parallel seeds (local: <= 2)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     if not 1 <= args.eval_episodes <= len(EVAL_SEEDS):
         parser.error(f"--eval-episodes must be in 1..{len(EVAL_SEEDS)}")
     _limit = pin_single_thread(torch_too=True)
+    from agents.benchmark import TrainingJob, train_runs
     from agents.training import train
 
-    out = args.out or f"runs/{args.algo}/{args.env.replace('/', '_')}/seed{args.seed}"
-    path = train(
-        args.algo,
-        args.env,
-        seed=args.seed,
-        out_dir=out,
-        timesteps=args.timesteps,
-        config_path=args.config,
-        eval_freq=args.eval_freq,
-        eval_seeds=EVAL_SEEDS[: args.eval_episodes],
-        progress_bar=not args.no_progress,
-    )
-    print(f"trained agent written to {path}")
+    def out_dir(seed):
+        if args.out is None:
+            return f"runs/{args.algo}/{args.env.replace('/', '_')}/seed{seed}"
+        return args.out if len(args.seed) == 1 else f"{args.out}/seed{seed}"
+
+    jobs = [
+        TrainingJob(
+            args.algo,
+            args.env,
+            seed,
+            out_dir(seed),
+            args.timesteps,
+            args.config,
+            args.eval_freq,
+            EVAL_SEEDS[: args.eval_episodes],
+        )
+        for seed in args.seed
+    ]
+    if len(jobs) == 1 and args.backend == "local":
+        job = jobs[0]
+        paths = [
+            train(
+                job.algo,
+                job.env_id,
+                seed=job.seed,
+                out_dir=job.out_dir,
+                timesteps=job.timesteps,
+                config_path=job.config_path,
+                eval_freq=job.eval_freq,
+                eval_seeds=job.eval_seeds,
+                progress_bar=not args.no_progress,
+            )
+        ]
+    else:
+        paths = train_runs(
+            jobs,
+            backend=args.backend,
+            workers=args.workers,
+            address=args.address,
+            progress=not args.no_progress,
+        )
+    for path in paths:
+        print(f"trained agent written to {path}")
 
 
 if __name__ == "__main__":

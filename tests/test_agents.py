@@ -1,5 +1,6 @@
 """RL agents: configs, the time-feature wrapper, resumable training and the loaded policy."""
 
+import importlib.util
 import json
 
 import gymnasium as gym
@@ -95,3 +96,47 @@ def test_centered_action_is_a_monotone_bijection_through_the_center():
     env = CenteredAction(gym.make(RIGID), center=-0.25)
     tension = env.unwrapped.action_to_tension(env.action(np.zeros(1)))
     assert tension[0] == pytest.approx(3.0)  # the hold tension at Lambda = 1
+
+
+def test_training_seeds_as_parallel_tasks_give_the_same_agents_on_every_backend(tmp_path):
+    from script_loading import load_script
+
+    config = tmp_path / "tiny.yml"
+    config.write_text(
+        f"{RIGID}:\n  n_timesteps: 512\n  n_envs: 1\n  n_steps: 256\n  batch_size: 64\n"
+        "  env_kwargs: {episode_length: 0.5}\n"
+    )
+    train_script = load_script("train.py")
+    backends = ["local"] + (["ray"] if importlib.util.find_spec("ray") else [])
+    costs = {}
+    for backend in backends:
+        out = tmp_path / backend
+        train_script.main(
+            [
+                "--algo",
+                "ppo",
+                "--env",
+                RIGID,
+                "--seed",
+                "0",
+                "1",
+                "--config",
+                str(config),
+                "--out",
+                str(out),
+                "--eval-freq",
+                "512",
+                "--eval-episodes",
+                "1",
+                "--backend",
+                backend,
+                "--no-progress",
+            ]
+        )
+        costs[backend] = [
+            (out / f"seed{s}" / "evaluations.csv").read_text().splitlines()[-1].split(",")[2]
+            for s in (0, 1)
+        ]
+    assert costs["local"][0] != costs["local"][1]  # the seeds differ
+    for backend in backends:
+        assert costs[backend] == costs["local"]

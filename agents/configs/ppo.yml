@@ -25,7 +25,7 @@ tether_env/RigidTetherRetrieval-v0:
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  n_timesteps: 300000
+  n_timesteps: 500000
   n_envs: 4
   policy: MlpPolicy
   env_kwargs:

@@ -92,17 +92,19 @@ def lagrangian_hessian(x, u, t, lam):
     orbit_rate = rate + 1.0
     k = x.shape[0]
     h = np.zeros((k, 4, 4), dtype=np.result_type(x, lam))
-    # theta'' = -2 (theta'+1) Lambda'/Lambda - (3/2) sin 2theta
-    h[:, 0, 0] = mu_rate * 6.0 * s2 - mu_len_rate * 6.0 * lam_len * c2
-    h[:, 1, 2] = mu_rate * 2.0 * lam_rate / lam_len**2
-    h[:, 1, 3] = -mu_rate * 2.0 / lam_len
-    h[:, 2, 2] = -mu_rate * 4.0 * orbit_rate * lam_rate / lam_len**3
-    h[:, 2, 3] = mu_rate * 2.0 * orbit_rate / lam_len**2
-    # Lambda'' = Lambda [(theta'+1)^2 + 3 cos^2 theta - 1] - u
-    h[:, 1, 1] = mu_len_rate * 2.0 * lam_len
-    h[:, 0, 2] = -mu_len_rate * 3.0 * s2
-    h[:, 1, 2] += mu_len_rate * 2.0 * orbit_rate
-    h += np.swapaxes(np.triu(h, 1), 1, 2)
+    inverse = 1.0 / lam_len
+    # theta'' = -2 (theta'+1) Lambda'/Lambda - (3/2) sin 2theta, and
+    # Lambda'' = Lambda [(theta'+1)^2 + 3 cos^2 theta - 1] - u; the Hessian is symmetric, so each
+    # mixed entry is written to both of its places.
+    h[:, 0, 0] = 6.0 * (mu_rate * s2 - mu_len_rate * lam_len * c2)
+    h[:, 0, 2] = h[:, 2, 0] = -3.0 * mu_len_rate * s2
+    h[:, 1, 1] = 2.0 * mu_len_rate * lam_len
+    h[:, 1, 2] = h[:, 2, 1] = 2.0 * (
+        mu_rate * lam_rate * inverse * inverse + mu_len_rate * orbit_rate
+    )
+    h[:, 1, 3] = h[:, 3, 1] = -2.0 * mu_rate * inverse
+    h[:, 2, 2] = -4.0 * mu_rate * orbit_rate * lam_rate * inverse**3
+    h[:, 2, 3] = h[:, 3, 2] = 2.0 * mu_rate * orbit_rate * inverse * inverse
     return h, np.zeros((k, 4, 1), dtype=h.dtype), np.zeros((k, 1, 1), dtype=h.dtype)
 
 

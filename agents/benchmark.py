@@ -1070,8 +1070,9 @@ def plot_learning_curves(
     specs: Sequence[PolicySpec], rhc_costs: dict[str, float], path: str | Path
 ) -> bool:
     """Evaluation cost against training steps of every RL run (its ``evaluations.csv``), one
-    panel per environment, the receding-horizon cost (``rhc_costs[env_id]``) as a horizontal
-    line, each run's training wall time in its legend. False if no run has a curve."""
+    panel per environment, the receding-horizon cost on the same evaluation episodes
+    (``rhc_costs[env_id]``) as a horizontal line, each run's training wall time in its legend.
+    False if no run has a curve."""
     plt = _pyplot()
     curves = defaultdict(list)
     for spec in specs:
@@ -1090,7 +1091,7 @@ def plot_learning_curves(
         for spec, steps, cost, wall in runs:
             ax.plot(steps, cost, label=f"{spec.algo} seed {spec.train_seed} ({wall / 60:.1f} min)")
         if env_id in rhc_costs and math.isfinite(rhc_costs[env_id]):
-            ax.axhline(rhc_costs[env_id], color="k", ls="--", label="receding horizon (perturbed)")
+            ax.axhline(rhc_costs[env_id], color="k", ls="--", label="receding horizon, same seeds")
         ax.set_yscale("log")
         ax.set_xlabel("training steps")
         ax.set_ylabel("evaluation cost J")

@@ -13,9 +13,10 @@ evaluations.csv). ``--json`` also prints the JSON. RL agents are the runs under 
 """
 
 import argparse
-import math
+import json
 import sys
 import time
+from collections import defaultdict
 from pathlib import Path
 
 QUICK = {
@@ -39,6 +40,26 @@ def _policy_specs(env_id, kinds, agents_root, bench):
         elif kind == "rl+filter":
             specs += [bench.with_filter(spec) for spec in agents]
     return specs
+
+
+def _rhc_costs_on_training_seeds(rl_specs, policies, bench, **backend_options):
+    """Mean receding-horizon cost per environment on the seeds the RL runs were evaluated on
+    while training (their metadata's ``eval_seeds``, perturbed starts), so that the learning
+    curves and the horizontal line compare the same episodes."""
+    seeds = defaultdict(set)
+    for spec in rl_specs:
+        metadata = json.loads((Path(spec.path) / "metadata.json").read_text())
+        seeds[metadata["env_id"]].update(metadata["eval_seeds"])
+    costs = {}
+    for env, env_seeds in seeds.items():
+        rhc = [spec for spec in policies.get(env, []) if spec.kind == "rhc"]
+        if rhc:
+            tasks = bench.episode_tasks(
+                [env], ["perturbed"], {env: rhc[:1]}, sorted(env_seeds), oracle=False
+            )
+            results = bench.run_tasks(tasks, progress=False, **backend_options)
+            costs[env] = sum(r["record"]["cost"] for r in results) / len(results)
+    return costs
 
 
 def main(argv=None):
@@ -135,15 +156,20 @@ def main(argv=None):
     if not args.no_plots:
         bench.plot_costs(summary, out / "benchmark_cost.png")
         bench.plot_trajectories(results, out / "benchmark_trajectories.png")
-        rhc_costs = {
-            env: entry["policies"]["rhc"]["scenarios"].get("perturbed", {}).get("cost", {})
-            for env, entry in summary["envs"].items()
-            if "rhc" in entry["policies"]
-        }
         rl_specs = [s for specs in policies.values() for s in specs if s.kind == "rl"]
+        reference = {}
+        if not env_kwargs:  # a shortened episode has no counterpart in the training evaluations
+            reference = _rhc_costs_on_training_seeds(
+                rl_specs,
+                policies,
+                bench,
+                backend=args.backend,
+                workers=args.workers,
+                address=args.address,
+            )
         bench.plot_learning_curves(
             rl_specs,
-            {env: cost.get("mean", math.nan) for env, cost in rhc_costs.items()},
+            reference,
             out / "benchmark_learning_curves.png",
         )
     if args.json:

@@ -631,6 +631,7 @@ class TrainingJob:
     config_path: str | None = None
     eval_freq: int = 20_000
     eval_seeds: tuple = EVAL_SEEDS[:5]
+    progress_bar: bool = False
 
 
 def run_training_job(job: TrainingJob) -> str:
@@ -647,7 +648,7 @@ def run_training_job(job: TrainingJob) -> str:
             config_path=job.config_path,
             eval_freq=job.eval_freq,
             eval_seeds=job.eval_seeds,
-            progress_bar=False,
+            progress_bar=job.progress_bar,
         )
     )
 

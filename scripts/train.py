@@ -52,14 +52,14 @@ def main(argv=None):
     if not 1 <= args.eval_episodes <= len(EVAL_SEEDS):
         parser.error(f"--eval-episodes must be in 1..{len(EVAL_SEEDS)}")
     _limit = pin_single_thread(torch_too=True)
-    from agents.benchmark import TrainingJob, train_runs
-    from agents.training import train
+    from agents.benchmark import TrainingJob, run_training_job, train_runs
 
     def out_dir(seed):
         if args.out is None:
             return f"runs/{args.algo}/{args.env.replace('/', '_')}/seed{seed}"
         return args.out if len(args.seed) == 1 else f"{args.out}/seed{seed}"
 
+    single = len(args.seed) == 1 and args.backend == "local"
     jobs = [
         TrainingJob(
             args.algo,
@@ -70,24 +70,12 @@ def main(argv=None):
             args.config,
             args.eval_freq,
             EVAL_SEEDS[: args.eval_episodes],
+            progress_bar=single and not args.no_progress,
         )
         for seed in args.seed
     ]
-    if len(jobs) == 1 and args.backend == "local":
-        job = jobs[0]
-        paths = [
-            train(
-                job.algo,
-                job.env_id,
-                seed=job.seed,
-                out_dir=job.out_dir,
-                timesteps=job.timesteps,
-                config_path=job.config_path,
-                eval_freq=job.eval_freq,
-                eval_seeds=job.eval_seeds,
-                progress_bar=not args.no_progress,
-            )
-        ]
+    if single:  # in this process, with SB3's own progress bar
+        paths = [run_training_job(jobs[0])]
     else:
         paths = train_runs(
             jobs,

@@ -1,22 +1,13 @@
 """The command-line reproductions print what they promise (shapes of --json)."""
 
 import json
-import runpy
-import sys
-from pathlib import Path
 
 import pytest
-
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+from script_loading import load_script
 
 
 def run_script(name, args, capsys):
-    argv = sys.argv
-    sys.argv = [name, *args]
-    try:
-        runpy.run_path(str(SCRIPTS / name), run_name="__main__")
-    finally:
-        sys.argv = argv
+    load_script(name).main(args)
     return capsys.readouterr().out
 
 

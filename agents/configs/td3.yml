@@ -1,8 +1,11 @@
 # TD3 hyperparameters keyed by environment id (rl-zoo layout); see ppo.yml for the keys.
 # `action_noise_std` is the std of SB3's NormalActionNoise on the normalised action.
+# Four environments feed one replay buffer: with train_freq 1 and gradient_steps 1 that is one
+# gradient step per four transitions, a quarter of the gradient cost per sample, which is
+# what lets three seeds per env train in minutes on two cores.
 tether_env/RigidTetherRetrieval-v0:
-  n_timesteps: 100000
-  n_envs: 1
+  n_timesteps: 200000
+  n_envs: 4
   policy: MlpPolicy
   env_kwargs:
     initial_state_std: [0.1, 0.05, 0.05, 0.02]
@@ -19,8 +22,8 @@ tether_env/RigidTetherRetrieval-v0:
   policy_kwargs: {net_arch: [64, 64]}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  n_timesteps: 50000
-  n_envs: 1
+  n_timesteps: 100000
+  n_envs: 4
   policy: MlpPolicy
   env_kwargs:
     initial_state_std: [0.1, 0.05, 0.05, 0.02]

@@ -8,7 +8,8 @@ writes to one directory::
     vecnormalize.pkl   VecNormalize statistics (observation and return normalisation)
     replay_buffer.pkl  off-policy algorithms only, for resuming
     evaluations.csv    timesteps, wall seconds, mean/std episode cost on the evaluation seeds
-    metadata.json      algorithm, env, seed, timesteps, wall time, command, git revision
+    metadata.json      algorithm, env, seed, timesteps, wall time, command, git revision, the
+                       environment-side wrappers (what the agent observes: see agents.wrappers)
     tb/                TensorBoard logs
 
 Running the same command again resumes from the last checkpoint. :func:`load_agent` returns an
@@ -34,7 +35,13 @@ import numpy as np
 import yaml
 
 import tether_env  # noqa: F401  (registers the environments)
-from agents.wrappers import CenteredAction, TimeFeature, centered_action, time_feature
+from agents.wrappers import (
+    AGENT_SIDE_WRAPPERS,
+    CenteredAction,
+    TimeFeature,
+    centered_action,
+    time_feature,
+)
 
 __all__ = [
     "ALGORITHMS",
@@ -100,6 +107,17 @@ def _wrapper_specs(wrappers):
             yield name, dict(kwargs or {})
 
 
+def environment_wrappers(wrappers) -> list:
+    """The configured wrappers that are part of the environment the agent acts on: all but
+    the agent-side ones (:data:`agents.wrappers.AGENT_SIDE_WRAPPERS`), which
+    :class:`AgentPolicy` reproduces itself."""
+    return [
+        wrapper
+        for wrapper, (name, _) in zip(wrappers, _wrapper_specs(wrappers), strict=True)
+        if not issubclass(_import(name), AGENT_SIDE_WRAPPERS)
+    ]
+
+
 def make_env(env_id: str, env_kwargs: dict | None = None, wrappers=()) -> gym.Env:
     """``gym.make`` plus the configured wrappers, applied in order; each is a dotted class name
     or a one-entry mapping ``{dotted name: {keyword arguments}}``."""
@@ -147,10 +165,10 @@ class AgentPolicy:
         clip_obs=10.0,
         epsilon=1e-8,
         time_feature_steps: int | None = None,
-        action_center: float | None = None,
+        action_center: float | np.ndarray | None = None,
     ):
         self.model = model
-        self.action_center = action_center
+        self.action_center = None if action_center is None else np.asarray(action_center, float)
         self.obs_mean, self.obs_var = obs_mean, obs_var
         self.clip_obs, self.epsilon = clip_obs, epsilon
         self.time_feature_steps = time_feature_steps
@@ -199,7 +217,7 @@ def _wrapper_attribute(env, wrapper_class, attribute):
 def _evaluation_costs(policy_factory, config, seeds):
     from controllers.evaluation import rollout
 
-    env = gym.make(config.env_id, **config.env_kwargs)
+    env = make_env(config.env_id, config.env_kwargs, environment_wrappers(config.wrappers))
     costs = [-rollout(env, policy_factory(), seed=seed).episode_return for seed in seeds]
     env.close()
     return np.array(costs)
@@ -313,7 +331,8 @@ def train(
             command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
             git_revision=_git_revision(),
             time_feature_steps=env_steps,
-            action_center=action_center,
+            action_center=np.asarray(action_center).tolist() if action_center is not None else None,
+            environment_wrappers=environment_wrappers(config.wrappers),
         )
         _atomic_save(lambda p: p.write_text(json.dumps(metadata, indent=2)), metadata_path)
 

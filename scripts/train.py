@@ -3,11 +3,14 @@
 Hyperparameters, environment arguments and wrappers come from agents/configs/<algo>.yml (keyed by
 environment id). Evaluates on the fixed evaluation seeds every --eval-freq steps, checkpoints
 atomically, logs to TensorBoard (<out>/tb), and resumes from <out> when run again. Several
-training seeds run as parallel tasks: a local process pool (default) or Ray.
+training seeds run as parallel tasks: a local process pool (default) or Ray. ``--filter`` trains
+on the square-root UKF's estimates instead of the true state (the measurement-observation env
+behind agents.wrappers.FilteredObservation; configs in agents/configs/filter/).
 
     python scripts/train.py --algo ppo --env tether_env/RigidTetherRetrieval-v0 --seed 0
     python scripts/train.py --algo ppo --env tether_env/RigidTetherRetrieval-v0 --seed 0 1 2 \\
         --backend ray
+    python scripts/train.py --algo ppo --env tether_env/RigidTetherRetrieval-v0 --filter
 """
 
 import argparse
@@ -16,7 +19,7 @@ from controllers.threads import pin_single_thread
 
 
 def main(argv=None):
-    from agents.training import ALGORITHMS, EVAL_SEEDS
+    from agents.training import ALGORITHMS, CONFIG_DIR, EVAL_SEEDS
 
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -29,11 +32,20 @@ def main(argv=None):
         "--seed", type=int, nargs="+", default=[0], help="training seed(s) (default: 0)"
     )
     parser.add_argument("--timesteps", type=int, help="total steps (default: the config's)")
-    parser.add_argument("--config", help="hyperparameter YAML (default: agents/configs/ALGO.yml)")
+    parser.add_argument(
+        "--config",
+        help="hyperparameter YAML (default: agents/configs/ALGO.yml, with --filter "
+        "agents/configs/filter/ALGO.yml)",
+    )
+    parser.add_argument(
+        "--filter",
+        action="store_true",
+        help="train on the square-root UKF's estimates from the measurement env",
+    )
     parser.add_argument(
         "--out",
         help="run directory, or with several seeds the parent of seed<k>/ "
-        "(default: runs/ALGO/ENV/seed<k>)",
+        "(default: runs/ALGO/ENV/seed<k>, with --filter runs/filter/ALGO/ENV/seed<k>)",
     )
     parser.add_argument("--eval-freq", type=int, default=20_000, help="steps between evaluations")
     parser.add_argument(
@@ -54,9 +66,14 @@ def main(argv=None):
     _limit = pin_single_thread(torch_too=True)
     from agents.benchmark import TrainingJob, run_training_job, train_runs
 
+    config = args.config
+    if config is None and args.filter:
+        config = str(CONFIG_DIR / "filter" / f"{args.algo}.yml")
+
     def out_dir(seed):
         if args.out is None:
-            return f"runs/{args.algo}/{args.env.replace('/', '_')}/seed{seed}"
+            variant = "filter/" if args.filter else ""
+            return f"runs/{variant}{args.algo}/{args.env.replace('/', '_')}/seed{seed}"
         return args.out if len(args.seed) == 1 else f"{args.out}/seed{seed}"
 
     single = len(args.seed) == 1 and args.backend == "local"
@@ -67,7 +84,7 @@ def main(argv=None):
             seed,
             out_dir(seed),
             args.timesteps,
-            args.config,
+            config,
             args.eval_freq,
             EVAL_SEEDS[: args.eval_episodes],
             progress_bar=single and not args.no_progress,

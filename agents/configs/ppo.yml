@@ -42,3 +42,30 @@ tether_env/FlexibleTetherRetrieval-v0:
   learning_rate: 0.0003
   ent_coef: 0.0
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
+
+tether_env/F15Fault-v0:
+  # Trained on the hard-over fault (left stabilator to +5 deg at U[8, 12] s, 30 s episodes), the
+  # harder of the benchmark's two scenarios. The observation is the privileged 20-component
+  # layout of the filter's estimate (true flight state in Euler coordinates, true k and b of
+  # both stabilator halves), so that the same agent also runs behind the SR-UKF ("rl+filter").
+  n_timesteps: 100000
+  n_envs: 4
+  policy: MlpPolicy
+  env_kwargs:
+    observation: state
+    episode_time: 30.0
+    faults: [{kind: hard_over, target: stabilator_left, value: 0.0872664626, onset: [8.0, 12.0]}]
+  wrappers:
+    - controllers.f15_control.PrivilegedObservation
+    - agents.wrappers.TimeFeature
+    - agents.wrappers.CenteredAction: {center: trim}
+  normalize: {norm_obs: true, norm_reward: false}
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}

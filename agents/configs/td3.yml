@@ -38,3 +38,28 @@ tether_env/FlexibleTetherRetrieval-v0:
   gamma: 0.999
   action_noise_std: 0.1
   policy_kwargs: {net_arch: [64, 64]}
+
+tether_env/F15Fault-v0:
+  # Trained on the hard-over fault (left stabilator to +5 deg at U[8, 12] s, 30 s episodes), the
+  # harder of the benchmark's two scenarios. The observation is the privileged 20-component
+  # layout of the filter's estimate (true flight state in Euler coordinates, true k and b of
+  # both stabilator halves), so that the same agent also runs behind the SR-UKF ("rl+filter").
+  n_timesteps: 50000
+  n_envs: 4
+  policy: MlpPolicy
+  env_kwargs:
+    observation: state
+    episode_time: 30.0
+    faults: [{kind: hard_over, target: stabilator_left, value: 0.0872664626, onset: [8.0, 12.0]}]
+  wrappers:
+    - controllers.f15_control.PrivilegedObservation
+    - agents.wrappers.TimeFeature
+    - agents.wrappers.CenteredAction: {center: trim}
+  normalize: {norm_obs: true, norm_reward: false}
+  learning_rate: 0.001
+  buffer_size: 300000
+  learning_starts: 5000
+  batch_size: 256
+  gamma: 0.995
+  action_noise_std: 0.05
+  policy_kwargs: {net_arch: [64, 64]}

@@ -301,6 +301,7 @@ class F15FaultEnv(gym.Env):
                 f"no trim at {altitude_ft} ft, {airspeed_fps} ft/s: {self.trim.message}"
             )
         self.dt = 0.02
+        self.n_steps = round(episode_time / self.dt)  # steps per episode
         self.faults = tuple(DEFAULT_FAULTS if faults is None else faults)
         low = np.concatenate([np.full(s.size, _SENSOR_BOUND[s.name][0]) for s in suite])
         high = np.concatenate([np.full(s.size, _SENSOR_BOUND[s.name][1]) for s in suite])

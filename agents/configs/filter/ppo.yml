@@ -1,0 +1,46 @@
+# PPO trained on the square-root UKF's estimates: the measurement-observation tether envs with
+# agents.wrappers.FilteredObservation in front of the agent (the same filter as the benchmark's
+# "+filter" policies, controllers.tether_estimation.tether_filter_factory). Otherwise the
+# hyperparameters of ../ppo.yml; fewer steps, because every step also runs the filter.
+tether_env/RigidTetherRetrieval-v0:
+  n_timesteps: 400000
+  n_envs: 8
+  policy: MlpPolicy
+  env_kwargs:
+    observation: measurement
+    initial_state_std: [0.1, 0.05, 0.05, 0.02]
+  wrappers:
+    - agents.wrappers.FilteredObservation
+    - agents.wrappers.TimeFeature
+    - agents.wrappers.CenteredAction: {center: -0.25}
+  normalize: {norm_obs: true, norm_reward: false}
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.999
+  gae_lambda: 0.98
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
+
+tether_env/FlexibleTetherRetrieval-v0:
+  n_timesteps: 200000
+  n_envs: 4
+  policy: MlpPolicy
+  env_kwargs:
+    observation: measurement
+    initial_state_std: [0.1, 0.05, 0.05, 0.02]
+  wrappers:
+    - agents.wrappers.FilteredObservation
+    - agents.wrappers.TimeFeature
+    - agents.wrappers.CenteredAction: {center: -0.25}
+  normalize: {norm_obs: true, norm_reward: false}
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.999
+  gae_lambda: 0.98
+  learning_rate: 0.0003
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}

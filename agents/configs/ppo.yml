@@ -60,6 +60,8 @@ tether_env/F15Fault-v0:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: trim}
   normalize: {norm_obs: true, norm_reward: false}
+  # Small exploration noise (log-std -3: about 1.3 deg of stabilator): at the default noise the
+  # dithering surfaces lose the aircraft within seconds, and every episode teaches only the crash.
   n_steps: 1024
   batch_size: 256
   n_epochs: 10
@@ -68,4 +70,4 @@ tether_env/F15Fault-v0:
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}

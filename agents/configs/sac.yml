@@ -57,10 +57,13 @@ tether_env/F15Fault-v0:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: trim}
   normalize: {norm_obs: true, norm_reward: false}
+  # Small initial entropy weight and few random warm-up steps, for the same reason as PPO's small
+  # log-std (see ppo.yml): uniformly random surfaces lose the aircraft within seconds.
   learning_rate: 0.0003
   buffer_size: 300000
-  learning_starts: 5000
+  learning_starts: 1000
   batch_size: 256
   gamma: 0.995
+  ent_coef: auto_0.01
   tau: 0.005
   policy_kwargs: {net_arch: [64, 64]}

@@ -56,9 +56,10 @@ tether_env/F15Fault-v0:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: trim}
   normalize: {norm_obs: true, norm_reward: false}
+  # Few random warm-up steps and small action noise (see ppo.yml).
   learning_rate: 0.001
   buffer_size: 300000
-  learning_starts: 5000
+  learning_starts: 1000
   batch_size: 256
   gamma: 0.995
   action_noise_std: 0.05

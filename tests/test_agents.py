@@ -7,10 +7,21 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from agents.training import ALGORITHMS, EVAL_SEEDS, load_agent, load_config, make_env, train
-from agents.wrappers import CenteredAction, TimeFeature, centered_action
+from agents.training import (
+    ALGORITHMS,
+    CONFIG_DIR,
+    EVAL_SEEDS,
+    environment_wrappers,
+    load_agent,
+    load_config,
+    make_env,
+    train,
+)
+from agents.wrappers import CenteredAction, FilteredObservation, TimeFeature, centered_action
 
 RIGID = "tether_env/RigidTetherRetrieval-v0"
+FLEXIBLE = "tether_env/FlexibleTetherRetrieval-v0"
+F15 = "tether_env/F15Fault-v0"
 
 
 @pytest.mark.parametrize("algo", ALGORITHMS)
@@ -20,6 +31,26 @@ def test_every_algorithm_has_a_config_for_the_tether_envs(algo):
         assert config.n_timesteps > 0 and config.policy == "MlpPolicy"
         env = make_env(env_id, config.env_kwargs, config.wrappers)
         assert env.observation_space.shape == (5,)  # state + time feature
+
+
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_every_algorithm_has_a_config_for_the_f15_on_the_estimate_layout(algo):
+    config = load_config(algo, F15)
+    env = make_env(F15, config.env_kwargs, config.wrappers)
+    # 16 flight states + k, b of both stabilator halves (the filter's layout) + time feature.
+    assert env.observation_space.shape == (21,)
+    assert environment_wrappers(config.wrappers) == [
+        "controllers.f15_control.PrivilegedObservation"
+    ]
+
+
+def test_filter_configs_train_on_estimates_of_the_measurement_envs():
+    for env_id in (RIGID, FLEXIBLE):
+        config = load_config("ppo", env_id, CONFIG_DIR / "filter" / "ppo.yml")
+        assert config.env_kwargs["observation"] == "measurement"
+        assert environment_wrappers(config.wrappers) == ["agents.wrappers.FilteredObservation"]
+        env = make_env(env_id, config.env_kwargs, config.wrappers)
+        assert env.observation_space.shape == (5,)  # the estimate + time feature
 
 
 def test_unknown_entries_raise():
@@ -96,6 +127,76 @@ def test_centered_action_is_a_monotone_bijection_through_the_center():
     env = CenteredAction(gym.make(RIGID), center=-0.25)
     tension = env.unwrapped.action_to_tension(env.action(np.zeros(1)))
     assert tension[0] == pytest.approx(3.0)  # the hold tension at Lambda = 1
+
+
+def test_trim_centred_action_maps_zero_onto_the_trim_action():
+    env = CenteredAction(gym.make(F15), center="trim")
+    trim = env.unwrapped.action_trim
+    np.testing.assert_allclose(env.action(np.zeros(4)), trim, rtol=1e-7)
+    np.testing.assert_array_equal(env.action(np.ones(4)), np.ones(4))
+    np.testing.assert_array_equal(env.action(-np.ones(4)), -np.ones(4))
+    with pytest.raises(ValueError, match="shape"):
+        CenteredAction(gym.make(F15), center=[0.1, 0.2])
+    with pytest.raises(ValueError, match="action_trim"):
+        CenteredAction(gym.make(RIGID), center="trim")
+    with pytest.raises(ValueError, match="inside"):
+        CenteredAction(gym.make(RIGID), center=1.0)
+
+
+class _LinearLaw:
+    """A fixed feedback law on the estimate (theta, theta', Lambda, Lambda')."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        x = np.asarray(observation)[:4]
+        action = np.clip(-0.25 + 2.0 * (x[2] - 1.0) - 0.5 * x[3] + 0.3 * x[1], -1.0, 1.0)
+        return np.array([action], np.float32), state
+
+
+def test_filtered_observation_gives_the_estimates_filter_in_the_loop_gives():
+    from controllers.evaluation import rollout
+    from controllers.in_the_loop import FilterInTheLoop
+    from controllers.tether_estimation import tether_filter_factory
+
+    kwargs = dict(observation="measurement", episode_length=0.2, initial_state_std=[0.1] * 4)
+    trained_view = FilteredObservation(gym.make(RIGID, **kwargs))
+    direct = rollout(trained_view, _LinearLaw(), seed=4)
+    env = gym.make(RIGID, **kwargs)
+    looped = rollout(env, FilterInTheLoop(_LinearLaw(), tether_filter_factory(env)), seed=4)
+    assert len(direct.actions) > 10
+    np.testing.assert_array_equal(np.array(direct.actions), np.array(looped.actions))
+    assert direct.episode_return == looped.episode_return
+    assert trained_view.stats.updates == len(direct.actions) + 1
+    assert trained_view.stats.fallbacks == 0
+
+
+def test_an_agent_trained_on_the_f15_acts_on_the_privileged_layout_about_the_trim(tmp_path):
+    config = tmp_path / "f15.yml"
+    entry = load_config("ppo", F15)
+    config.write_text(
+        f"{F15}:\n  n_timesteps: 128\n  n_envs: 1\n  n_steps: 64\n  batch_size: 32\n"
+        "  env_kwargs: {observation: state, episode_time: 1.0}\n"
+        f"  wrappers: {json.dumps(entry.wrappers)}\n  normalize: {{norm_obs: true}}\n"
+    )
+    run = train(
+        "ppo",
+        F15,
+        seed=0,
+        out_dir=tmp_path / "run",
+        config_path=config,
+        eval_freq=128,
+        eval_seeds=EVAL_SEEDS[:1],
+        progress_bar=False,
+    )
+    metadata = json.loads((run / "metadata.json").read_text())
+    assert metadata["environment_wrappers"] == entry.wrappers[:1]
+    assert metadata["time_feature_steps"] == 50
+    policy = load_agent(run)
+    env = make_env(F15, {"observation": "state", "episode_time": 1.0}, entry.wrappers[:1])
+    observation, _ = env.reset(seed=0)
+    features = policy._features(observation[None], [True])  # the step counter starts at 0
+    raw, _ = policy.model.predict(features, deterministic=True)
+    action, _ = policy.predict(observation, episode_start=True)
+    np.testing.assert_allclose(action, centered_action(raw[0], env.unwrapped.action_trim), 1e-6)
 
 
 def test_training_seeds_as_parallel_tasks_give_the_same_agents_on_every_backend(tmp_path):

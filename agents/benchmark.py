@@ -15,14 +15,19 @@ the reports.
 :func:`parallel_map` runs the episodes (:func:`run_tasks`) or RL training runs
 (:func:`train_runs`, e.g. an algorithm's training seeds) on a local process pool or on Ray.
 
-Environments plug in through :class:`EnvFamily` (scenarios, policy builders, filter, task
-metrics, oracle): the two tether environments are registered here; another plant (the F-15)
-registers its own with :func:`register_env_family`.
+Environments plug in through :class:`EnvFamily` (scenarios, the environment each kind runs
+on, policy builders, filter, task metrics, trajectory plot, oracle): the two tether
+environments and the F-15 are registered here; another plant registers its own with
+:func:`register_env_family`.
 
 Policy kinds: ``"rhc"`` (receding horizon on the full state), ``"rhc+filter"`` (the same behind
-the square-root UKF on ``observation="measurement"``), ``"baseline"`` (a stabilising feedback
-law), ``"rl"`` (an SB3 agent loaded with :func:`agents.training.load_agent`) and ``"rl+filter"``
-(the agent behind the filter on the measurement environment).
+the square-root UKF on the measured environment), ``"baseline"`` (a stabilising feedback law),
+``"rl"`` (an SB3 agent loaded with :func:`agents.training.load_agent`) and ``"rl+filter"`` (the
+agent behind the filter on the measured environment). On the tether the full state is the
+environment's observation and the measured environment is ``observation="measurement"``; on the
+F-15 the full state is the true state and fault (:class:`~controllers.f15_control.
+PrivilegedObservation`, the layout of the filter's estimate), the measured environment is the
+sensor one, and the baseline, the fault-unaware LQR, also runs behind the filter.
 """
 
 import csv
@@ -42,10 +47,12 @@ from scipy import stats
 
 import tether_env  # noqa: F401  (registers the environments)
 from agents.training import ALGORITHMS, EVAL_SEEDS, load_config
-from controllers.evaluation import Episode, rollout
+from controllers.evaluation import Episode, TimedPolicy, rollout
+from controllers.f15_metrics import EPISODE_TIME_S, FAULTS, ONSET_S, episode_metrics, fault_onset
 
 __all__ = [
     "BOOTSTRAP_SEED",
+    "F15_ID",
     "KINDS",
     "PRETRAINED_DIR",
     "TIMING_FIELDS",
@@ -53,11 +60,11 @@ __all__ = [
     "EpisodeTask",
     "PolicySpec",
     "Scenario",
-    "TimedPolicy",
     "TrainingJob",
     "deterministic_part",
     "discover_agents",
     "episode_tasks",
+    "f15_scenario",
     "filter_available",
     "markdown_table",
     "parallel_map",
@@ -146,7 +153,7 @@ class Scenario:
 @dataclass
 class EpisodeTask:
     """One benchmark episode. ``env_kwargs`` override the scenario's (e.g. a short
-    ``episode_length`` for tests); ``keep_trajectory`` returns the states and tensions too;
+    ``episode_length`` for tests); ``keep_trajectory`` returns the family's trajectory too;
     ``oracle`` also solves the open-loop optimum from this episode's start (``"rhc"`` on an
     environment whose family has an oracle)."""
 
@@ -168,25 +175,47 @@ class EnvFamily:
     ----------
     scenarios : callable
         ``scenarios(env_id) -> dict[name, Scenario]``.
+    make_env : callable
+        ``make_env(env_id, env_kwargs, filtered) -> env``: the environment a policy runs on,
+        the measured one (``filtered``) for the kinds behind the filter, else the one whose
+        observation is the full state.
     builders : dict
         ``kind -> build(env, **options)`` for the model-based kinds it supports.
     make_filter : callable or None
         ``make_filter(env) -> factory`` of fresh filters for :class:`FilterInTheLoop`, on the
-        ``observation="measurement"`` environment; None if the family has no filter.
+        measured environment; None if the family has no filter.
     episode_metrics : callable
         ``episode_metrics(env, episode) -> dict``: ``success`` and the task metrics.
+    task_metrics : dict
+        ``record key -> table header`` of the task metrics averaged across episodes.
     control_period_s : callable
         ``control_period_s(env) -> float``: the wall-clock deadline of one decision.
+    trajectory : callable
+        ``trajectory(episode) -> dict`` of arrays kept for the overlay plot: ``"time"``,
+        ``"state"`` and whatever else ``overlay`` needs.
+    overlay : callable
+        ``overlay(trajectory) -> (x label, {y label: (x, y)})``: the panels of the plot.
+    episode_length_key : str
+        The environment's keyword of the episode length (``--episode-length``).
+    filter_kinds : tuple of str
+        The kinds whose policy acts behind the filter: :data:`FILTER_KINDS`, and any other
+        kind that runs on the measured environment (the F-15's baseline).
     oracle : callable or None
         ``oracle(env, episode) -> (cost or nan, success)``: the best cost from this episode's
         start, using the episode as a guess.
     """
 
     scenarios: Callable[[str], dict]
+    make_env: Callable[[str, dict, bool], gym.Env]
     builders: dict
     make_filter: Callable | None
     episode_metrics: Callable
+    task_metrics: dict[str, str]
     control_period_s: Callable
+    trajectory: Callable[[Episode], dict]
+    overlay: Callable[[dict], tuple]
+    episode_length_key: str
+    filter_kinds: tuple[str, ...] = FILTER_KINDS
     oracle: Callable | None = None
 
 
@@ -194,7 +223,7 @@ ENV_FAMILIES: dict[str, EnvFamily] = {}
 
 
 def register_env_family(env_id: str, family: EnvFamily) -> None:
-    """Make ``env_id`` benchmarkable (the F-15 environment registers here)."""
+    """Make ``env_id`` benchmarkable."""
     ENV_FAMILIES[env_id] = family
 
 
@@ -244,6 +273,39 @@ def _tether_metrics(env, episode: Episode) -> dict:
     }
 
 
+TETHER_METRICS = {
+    "final_length_error": "final dΛ",
+    "retrieval_time_orbits": "t(Λ<0.1) [orbits]",
+    "max_abs_theta_deg": "peak θ [deg]",
+}
+
+
+def _tether_env(env_id: str, env_kwargs: dict, filtered: bool) -> gym.Env:
+    """The tether environment; ``observation="measurement"`` behind the filter."""
+    if filtered:
+        env_kwargs = {**env_kwargs, "observation": "measurement"}
+    return gym.make(env_id, **env_kwargs)
+
+
+def _tether_trajectory(episode: Episode) -> dict:
+    return {
+        "time": episode.info_array("time"),
+        "state": episode.info_array("state"),
+        "tension": np.array([i.get("tension", math.nan) for i in episode.infos]),
+    }
+
+
+def _tether_overlay(trajectory: dict) -> tuple[str, dict]:
+    """Λ, θ and the applied tension against orbits."""
+    orbits = trajectory["time"] / (2 * math.pi)
+    state = trajectory["state"]
+    return "orbits", {
+        "Λ": (orbits, state[:, 2]),
+        "θ [deg]": (orbits, np.degrees(state[:, 0])),
+        "u": (orbits[1:], trajectory["tension"][1:]),
+    }
+
+
 def _tether_control_period_s(env) -> float:
     task = env.unwrapped
     return task.control_dt / task.parameters.orbit_rate
@@ -289,33 +351,144 @@ for _env_id, _oracle in ((RIGID_ID, _tether_oracle), (FLEXIBLE_ID, None)):
         _env_id,
         EnvFamily(
             scenarios=_tether_scenarios,
+            make_env=_tether_env,
             builders=_TETHER_BUILDERS,
             make_filter=_tether_filter,
             episode_metrics=_tether_metrics,
+            task_metrics=TETHER_METRICS,
             control_period_s=_tether_control_period_s,
+            trajectory=_tether_trajectory,
+            overlay=_tether_overlay,
+            episode_length_key="episode_length",
             oracle=_oracle,
         ),
     )
 
 
+F15_ID = "tether_env/F15Fault-v0"
+F15_METRICS = {
+    "loss_of_control": "loss of control",
+    "recovery_s": "recovery [s]",
+    "cost_pre_fault": "cost/step pre-fault",
+    "cost_post_fault": "cost/step post-fault",
+    "effort": "effort",
+}
+
+
+def f15_scenario(
+    fault: str,
+    episode_time: float = EPISODE_TIME_S,
+    onset: float | Sequence[float] = ONSET_S,
+) -> Scenario:
+    """The left stabilator ``fault`` (a key of :data:`controllers.f15_metrics.FAULTS`) at an
+    onset drawn uniformly in ``onset`` s, full sensors, ``episode_time`` s (the defaults:
+    those of ``scripts/f15_control.py``; shorter ones for tests)."""
+    onset = [float(onset)] * 2 if np.isscalar(onset) else [float(v) for v in onset]
+    faults = [{**FAULTS[fault], "onset": onset}]
+    return Scenario(
+        fault, {"faults": faults, "episode_time": float(episode_time), "sensors": "full"}
+    )
+
+
+def _f15_scenarios(env_id: str) -> dict[str, Scenario]:
+    """``"locked"`` and ``"hard_over"`` of ``scripts/f15_control.py``."""
+    return {name: f15_scenario(name) for name in FAULTS}
+
+
+def _f15_env(env_id: str, env_kwargs: dict, filtered: bool) -> gym.Env:
+    """The sensor environment behind the filter, else the true state and fault in the
+    filter's 20-component layout (what the controllers and the RL agents act on)."""
+    from controllers.f15_control import PrivilegedObservation
+
+    env = gym.make(env_id, **env_kwargs)
+    return env if filtered else PrivilegedObservation(env)
+
+
+def _f15_metrics(env, episode: Episode) -> dict:
+    """:func:`controllers.f15_metrics.episode_metrics` as a record (NaN for a missing figure);
+    success: no loss of control and recovered by the end."""
+    onset = fault_onset(episode)
+    figures = episode_metrics(episode, env, onset)
+    record = {
+        "success": not figures["lost"] and figures["recovery_s"] is not None,
+        "loss_of_control": figures["lost"],
+        "fault_onset_s": onset,
+    }
+    for key in ("recovery_s", "cost_pre_fault", "cost_post_fault", "effort"):
+        record[key] = math.nan if figures[key] is None else figures[key]
+    return record
+
+
+def _f15_trajectory(episode: Episode) -> dict:
+    return {
+        "time": episode.info_array("t"),
+        "state": episode.info_array("state"),
+        "command": episode.info_array("command"),
+    }
+
+
+def _f15_overlay(trajectory: dict) -> tuple[str, dict]:
+    """Roll and pitch, and the altitude error from the command, against seconds."""
+    from tether_env.physics.f15 import euler_from_quaternion
+
+    t, state = trajectory["time"], trajectory["state"]
+    roll, pitch, _ = euler_from_quaternion(state[:, 6:10])
+    return "time [s]", {
+        "roll [deg]": (t, np.degrees(roll)),
+        "pitch [deg]": (t, np.degrees(pitch)),
+        "altitude error [ft]": (t, state[:, 2] - trajectory["command"][:, 2]),
+    }
+
+
+def _f15_filter(env) -> Callable:
+    """The square-root UKF of the environment's sensors (:func:`controllers.f15_control.
+    srukf_factory`), the action as its input."""
+    from controllers.f15_control import srukf_factory
+
+    return srukf_factory(env)
+
+
+def _f15_model(env):
+    from controllers.f15_control import LinearF15Model
+
+    return LinearF15Model(env.unwrapped.plant, env.unwrapped.trim)
+
+
+def _rhc_for_f15(env, **options):
+    """``FaultAdaptiveRHC`` (``options``: its horizon, degree, ...), as in
+    ``scripts/f15_control.py``."""
+    from controllers.f15_control import FaultAdaptiveRHC
+
+    return FaultAdaptiveRHC(_f15_model(env), control_dt=env.unwrapped.dt, **options)
+
+
+def _baseline_for_f15(env):
+    """The fault-unaware ``TrimLQRPolicy`` of the nominal model (it has no options)."""
+    from controllers.f15_control import TrimLQRPolicy
+
+    return TrimLQRPolicy(_f15_model(env))
+
+
+register_env_family(
+    F15_ID,
+    EnvFamily(
+        scenarios=_f15_scenarios,
+        make_env=_f15_env,
+        builders={"rhc": _rhc_for_f15, "baseline": _baseline_for_f15},
+        make_filter=_f15_filter,
+        episode_metrics=_f15_metrics,
+        task_metrics=F15_METRICS,
+        control_period_s=lambda env: env.unwrapped.dt,
+        trajectory=_f15_trajectory,
+        overlay=_f15_overlay,
+        episode_length_key="episode_time",
+        # The baseline is the script's "lqr": the fault-unaware LQR fed by the SR-UKF.
+        filter_kinds=(*FILTER_KINDS, "baseline"),
+    ),
+)
+
+
 # ---- policies ----------------------------------------------------------------------------------
-class TimedPolicy:
-    """Wraps any ``predict`` and records its wall latency per call (seconds), so that every
-    policy kind, RL inference included, is timed the same way."""
-
-    def __init__(self, policy: Any):
-        self.policy = policy
-        self.latency: list[float] = []
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        start = time.perf_counter()
-        result = self.policy.predict(
-            observation, state=state, episode_start=episode_start, deterministic=deterministic
-        )
-        self.latency.append(time.perf_counter() - start)
-        return result
-
-
 def filter_available() -> bool:
     """Whether the filter-in-the-loop kinds can run (controllers.in_the_loop and the tether
     filter model, controllers.tether_estimation, import)."""
@@ -328,8 +501,8 @@ def filter_available() -> bool:
 
 
 def build_policy(spec: PolicySpec, env) -> Any:
-    """The policy of ``spec`` for ``env`` (for the ``+filter`` kinds ``env`` is the
-    measurement environment and the wrapped policy sees the filter's estimates)."""
+    """The policy of ``spec`` for ``env`` (for the kinds behind the filter ``env`` is the
+    measured environment and the wrapped policy sees the filter's estimates)."""
     family = _family(env.spec.id)
     base_kind = spec.kind.removesuffix("+filter")
     if base_kind == "rl":
@@ -340,7 +513,7 @@ def build_policy(spec: PolicySpec, env) -> Any:
         policy = family.builders[base_kind](env, **spec.options)
     else:
         raise ValueError(f"{env.spec.id} has no {spec.kind!r} policy")
-    if spec.kind in FILTER_KINDS:
+    if spec.kind in family.filter_kinds:
         from controllers.in_the_loop import FilterInTheLoop
 
         if family.make_filter is None:
@@ -364,11 +537,10 @@ def _solver_counts(policy) -> tuple[int, int]:
 
 
 def make_env(task: EpisodeTask) -> gym.Env:
-    """The environment of ``task`` (the measurement version for the ``+filter`` kinds)."""
+    """The environment of ``task`` (the measured one for the kinds behind the filter)."""
+    family = _family(task.env_id)
     kwargs = {**task.scenario.env_kwargs, **task.env_kwargs}
-    if task.policy.kind in FILTER_KINDS:
-        kwargs["observation"] = "measurement"
-    return gym.make(task.env_id, **kwargs)
+    return family.make_env(task.env_id, kwargs, task.policy.kind in family.filter_kinds)
 
 
 # ---- one episode -------------------------------------------------------------------------------
@@ -386,8 +558,8 @@ def run_episode(task: EpisodeTask) -> dict:
         ``fallbacks``, ``train_timesteps`` and ``train_wall_s`` (an RL run's training cost
         from its metadata.json; 0 otherwise), ``oracle_cost`` (NaN unless computed, or if the
         oracle failed: ``oracle_failed``) and ``wall_s``);
-        ``"latency_ms"``: every decision's latency; ``"trajectory"`` (if asked): times, states
-        and applied tensions.
+        ``"latency_ms"``: every decision's latency; ``"trajectory"`` (if asked): the family's
+        (tether: times, states and applied tensions; F-15: times, states and commands).
     """
     family = _family(task.env_id)
     started = time.perf_counter()
@@ -409,7 +581,8 @@ def run_episode(task: EpisodeTask) -> dict:
         "steps": len(episode.rewards),
         "cost": -episode.episode_return,
         "terminated": bool(episode.terminated),
-        "termination_reason": last.get("termination_reason"),
+        # The tether reports "termination_reason" (None), the F-15 "termination" ("").
+        "termination_reason": last.get("termination_reason", last.get("termination")) or None,
         "slack_steps": int(sum(bool(i.get("slack", False)) for i in steps)),
         "negative_tension_requests": int(
             sum(bool(i.get("negative_tension_requested", False)) for i in steps)
@@ -437,11 +610,7 @@ def run_episode(task: EpisodeTask) -> dict:
     record["wall_s"] = time.perf_counter() - started
     result = {"record": record, "latency_ms": latency_ms}
     if task.keep_trajectory:
-        result["trajectory"] = {
-            "time": episode.info_array("time"),
-            "state": episode.info_array("state"),
-            "tension": np.array([i.get("tension", math.nan) for i in episode.infos]),
-        }
+        result["trajectory"] = family.trajectory(episode)
     env.close()
     return result
 
@@ -455,14 +624,22 @@ def deterministic_part(record: dict) -> dict:
 def discover_agents(
     env_id: str, root: str | Path = PRETRAINED_DIR, algos: Sequence[str] = ALGORITHMS
 ) -> list[PolicySpec]:
-    """RL runs shipped as ``root/<algo>/<env id with / as _>/seed<k>/`` (with a model.zip)."""
+    """RL runs shipped as ``root/<algo>/<env id with / as _>/seed<k>/`` (with a model.zip):
+    kind ``"rl"``, named by the algorithm; and runs trained on the filter's estimates
+    (``train.py --filter``) under ``root/filter/<algo>/...``: kind ``"rl+filter"``, named
+    ``"<algo> on estimates"`` (behind ``FilterInTheLoop`` they see what they were trained on)."""
     specs = []
-    for algo in algos:
-        env_dir = Path(root) / algo / env_id.replace("/", "_")
-        runs = sorted(env_dir.glob("seed*/model.zip"), key=lambda p: int(p.parent.name[4:]))
-        for model in runs:
-            seed = int(model.parent.name[4:])
-            specs.append(PolicySpec(algo, "rl", algo=algo, path=str(model.parent), train_seed=seed))
+    for variant, kind, suffix in (("", "rl", ""), ("filter", "rl+filter", " on estimates")):
+        for algo in algos:
+            env_dir = Path(root) / variant / algo / env_id.replace("/", "_")
+            runs = sorted(env_dir.glob("seed*/model.zip"), key=lambda p: int(p.parent.name[4:]))
+            for model in runs:
+                seed = int(model.parent.name[4:])
+                specs.append(
+                    PolicySpec(
+                        algo + suffix, kind, algo=algo, path=str(model.parent), train_seed=seed
+                    )
+                )
     return specs
 
 
@@ -482,7 +659,7 @@ def with_filter(spec: PolicySpec) -> PolicySpec:
 
 def episode_tasks(
     env_ids: Iterable[str],
-    scenario_names: Iterable[str],
+    scenario_names: Iterable[str | Scenario],
     policies: dict[str, list[PolicySpec]],
     seeds: Sequence[int] = EVAL_SEEDS,
     *,
@@ -490,17 +667,21 @@ def episode_tasks(
     oracle: bool = True,
 ) -> list[EpisodeTask]:
     """Every (env, scenario, policy, seed) task, the same seeds for every policy (common
-    random numbers). ``policies[env_id]`` lists that environment's specs. The first seed of
-    every (env, scenario, policy) keeps its trajectory (for the overlay plot); the ``"rhc"``
-    episodes also solve the oracle where the family has one."""
+    random numbers). ``scenario_names`` are names of :func:`scenarios` or :class:`Scenario`
+    objects (e.g. a short :func:`f15_scenario`). ``policies[env_id]`` lists that environment's
+    specs. The first seed of every (env, scenario, policy) keeps its trajectory (for the
+    overlay plot); the ``"rhc"`` episodes also solve the oracle where the family has one."""
     tasks = []
     scenario_names = list(scenario_names)
     for env_id in env_ids:
         available = scenarios(env_id)
         for name in scenario_names:
-            if name not in available:
+            if isinstance(name, Scenario):
+                scenario = name
+            elif name in available:
+                scenario = available[name]
+            else:
                 raise ValueError(f"{env_id} has no scenario {name!r}; known: {sorted(available)}")
-            scenario = available[name]
             run_seeds = list(seeds)[:1] if scenario.deterministic else list(seeds)
             for spec in policies[env_id]:
                 for i, seed in enumerate(run_seeds):
@@ -748,7 +929,7 @@ def _policy_summary(results: list[dict], references: dict, rng) -> dict:
             summary[key] = _estimate(differences, rng)
             if key == "cost_minus_rhc":
                 summary["beats_rhc_rate"] = float(np.mean(np.concatenate(differences) < 0.0))
-    for key in ("final_length_error", "retrieval_time_orbits", "max_abs_theta_deg"):
+    for key in _family(first["env_id"]).task_metrics:
         if key in first:
             summary[key] = _nanmean([r[key] for r in records])
     return summary
@@ -797,44 +978,12 @@ def summarise(results: Sequence[dict]) -> dict:
 
 
 # ---- reports -----------------------------------------------------------------------------------
-SUMMARY_COLUMNS = (
-    "env_id",
-    "scenario",
-    "policy",
-    "kind",
-    "episodes",
-    "train_seeds",
-    "cost",
-    "cost_lo",
-    "cost_hi",
-    "oracle_gap",
-    "oracle_gap_lo",
-    "oracle_gap_hi",
-    "cost_minus_rhc",
-    "cost_minus_rhc_lo",
-    "cost_minus_rhc_hi",
-    "beats_rhc_rate",
-    "success_rate",
-    "terminations",
-    "slack_steps",
-    "negative_tension_requests",
-    "clipped_actions",
-    "final_length_error",
-    "retrieval_time_orbits",
-    "max_abs_theta_deg",
-    "latency_ms_median",
-    "latency_ms_p95",
-    "latency_ms_max",
-    "deadline_misses",
-    "solver_failures",
-    "fallbacks",
-)
-
-
 def summary_rows(summary: dict) -> list[dict]:
-    """One flat row per (env, scenario, policy) of :func:`summarise`'s output."""
+    """One flat row per (env, scenario, policy) of :func:`summarise`'s output, the
+    environment's task metrics last."""
     rows = []
     for env_id, env in summary["envs"].items():
+        task_metrics = _family(env_id).task_metrics
         for name, entry in env["policies"].items():
             for scenario, s in entry["scenarios"].items():
                 none = {"mean": math.nan, "ci95": [math.nan, math.nan]}
@@ -860,23 +1009,22 @@ def summary_rows(summary: dict) -> list[dict]:
                         "beats_rhc_rate": s.get("beats_rhc_rate", math.nan),
                         "success_rate": s["success_rate"],
                         **s["violations"],
-                        "final_length_error": s.get("final_length_error", math.nan),
-                        "retrieval_time_orbits": s.get("retrieval_time_orbits", math.nan),
-                        "max_abs_theta_deg": s.get("max_abs_theta_deg", math.nan),
                         "latency_ms_median": s["latency_ms"]["median"],
                         "latency_ms_p95": s["latency_ms"]["p95"],
                         "latency_ms_max": s["latency_ms"]["max"],
                         "deadline_misses": s["deadline_misses"],
                         "solver_failures": s["solver_failures"],
                         "fallbacks": s["fallbacks"],
+                        **{key: s.get(key, math.nan) for key in task_metrics},
                     }
                 )
     return rows
 
 
 def write_csv(rows: Sequence[dict], path: str | Path, columns: Sequence[str] | None = None):
-    """Write dict rows as CSV (columns: ``columns`` or the first row's keys)."""
-    columns = list(columns or (rows[0].keys() if rows else []))
+    """Write dict rows as CSV (columns: ``columns`` or every row's keys in order of first
+    appearance: environments have different task metrics; a missing value is empty)."""
+    columns = list(columns or dict.fromkeys(key for row in rows for key in row))
     with open(path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, columns, extrasaction="ignore")
         writer.writeheader()
@@ -891,6 +1039,7 @@ def markdown_table(summary: dict) -> str:
     """A Markdown table per environment: one row per scenario and policy."""
     lines = []
     for env_id in summary["envs"]:
+        task_metrics = _family(env_id).task_metrics
         rows = [r for r in summary_rows(summary) if r["env_id"] == env_id]
         has_gap = any(math.isfinite(r["oracle_gap"]) for r in rows)
         lines += [f"### {env_id}", ""]
@@ -900,9 +1049,7 @@ def markdown_table(summary: dict) -> str:
             "cost − rhc [95 % CI] (beats rhc)",
             "success",
             "terminated / slack / neg. / clipped",
-            "final dΛ",
-            "t(Λ<0.1) [orbits]",
-            "peak θ [deg]",
+            *task_metrics.values(),
             "latency ms med / p95 / max",
             "deadline misses",
             "failures / fallbacks",
@@ -929,9 +1076,7 @@ def markdown_table(summary: dict) -> str:
                 f"{r['success_rate']:.0%}",
                 f"{r['terminations']} / {r['slack_steps']} / {r['negative_tension_requests']}"
                 f" / {r['clipped_actions']}",
-                _fmt(r["final_length_error"]),
-                _fmt(r["retrieval_time_orbits"]),
-                _fmt(r["max_abs_theta_deg"]),
+                *(_fmt(r[key]) for key in task_metrics),
                 f"{_fmt(r['latency_ms_median'])} / {_fmt(r['latency_ms_p95'])} / "
                 f"{_fmt(r['latency_ms_max'])}",
                 str(r["deadline_misses"]),
@@ -1026,12 +1171,19 @@ def _best_rl(results: Sequence[dict], env_id: str, scenario: str) -> tuple | Non
 
 
 def plot_trajectories(results: Sequence[dict], path: str | Path) -> None:
-    """Lambda, theta and tension of the best RL run against the receding-horizon controller
-    (first seed of the first scenario of each environment)."""
+    """The best RL run against the receding-horizon controller (first seed of the first
+    scenario of each environment), one column per environment with its family's panels
+    (tether: Λ, θ and tension; F-15: roll, pitch and altitude error)."""
     plt = _pyplot()
     with_traj = [r for r in results if "trajectory" in r]
     env_ids = list(dict.fromkeys(r["record"]["env_id"] for r in with_traj))
-    fig, axes = plt.subplots(3, len(env_ids), figsize=(5 * len(env_ids), 6.5), squeeze=False)
+    n_rows = max(
+        (len(_family(r["record"]["env_id"]).overlay(r["trajectory"])[1]) for r in with_traj),
+        default=1,
+    )
+    fig, axes = plt.subplots(
+        n_rows, len(env_ids), figsize=(5 * len(env_ids), 0.5 + 2 * n_rows), squeeze=False
+    )
     for col, env_id in enumerate(env_ids):
         scenario = next(
             r["record"]["scenario"] for r in with_traj if r["record"]["env_id"] == env_id
@@ -1048,20 +1200,19 @@ def plot_trajectories(results: Sequence[dict], path: str | Path) -> None:
             )
         ]
         for r in picks:
-            rec, traj = r["record"], r["trajectory"]
+            rec = r["record"]
             label = rec["policy"] + (
                 f" seed {rec['train_seed']}" if rec["train_seed"] is not None else ""
             )
-            orbits = traj["time"] / (2 * math.pi)
-            axes[0, col].plot(orbits, traj["state"][:, 2], label=f"{label} (J={rec['cost']:.3g})")
-            axes[1, col].plot(orbits, np.degrees(traj["state"][:, 0]))
-            axes[2, col].plot(orbits[1:], traj["tension"][1:])
+            x_label, panels = _family(env_id).overlay(r["trajectory"])
+            for row, (y_label, (x, y)) in enumerate(panels.items()):
+                ax = axes[row, col]
+                ax.plot(x, y, label=f"{label} (J={rec['cost']:.3g})" if row == 0 else None)
+                ax.set_ylabel(y_label)
+            axes[len(panels) - 1, col].set_xlabel(x_label)
         seed = picks[0]["record"]["seed"] if picks else "-"
         axes[0, col].set_title(f"{env_id.split('/')[-1]} ({scenario}, seed {seed})", fontsize=9)
         axes[0, col].legend(fontsize=7)
-        for ax, label in zip(axes[:, col], ("Λ", "θ [deg]", "u"), strict=True):
-            ax.set_ylabel(label)
-        axes[2, col].set_xlabel("orbits")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -1,11 +1,13 @@
 """Run a policy with SB3's ``predict`` interface through one Gymnasium episode and keep
-everything a benchmark needs."""
+everything a benchmark needs, and time its decisions."""
 
+import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-__all__ = ["Episode", "rollout"]
+__all__ = ["Episode", "TimedPolicy", "rollout"]
 
 
 @dataclass
@@ -43,3 +45,28 @@ def rollout(env, policy, *, seed: int | None = None, options: dict | None = None
         episode.rewards.append(float(reward))
         episode.infos.append(info)
     return episode
+
+
+class TimedPolicy:
+    """Wraps any ``predict`` and records its wall latency per call (seconds), so that every
+    policy kind, RL inference and a filter in front of it included, is timed the same way.
+
+    Attributes
+    ----------
+    policy
+        The wrapped policy.
+    latency : list of float
+        Wall seconds of every ``predict`` so far, in call order.
+    """
+
+    def __init__(self, policy: Any):
+        self.policy = policy
+        self.latency: list[float] = []
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        start = time.perf_counter()
+        result = self.policy.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+        self.latency.append(time.perf_counter() - start)
+        return result

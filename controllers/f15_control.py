@@ -18,6 +18,8 @@ B and add a constant term. The nonlinear model (16 Euler-coordinate states, nume
 and Lagrangian Hessians) took 0.45 s for one Newton iteration at N = 10 (measured on the shared
 2-core machine), twenty times the 20 ms control period.
 
+- :func:`srukf_factory`: fresh square-root UKFs of the environment's sensors, for
+  :class:`~controllers.in_the_loop.FilterInTheLoop`.
 - :class:`TrimLQRPolicy`: the fault-unaware baseline, the infinite-horizon LQR of the nominal
   model.
 - :class:`FaultAdaptiveRHC`: receding-horizon control with the pseudospectral solver (Newton) on
@@ -30,6 +32,8 @@ and Lagrangian Hessians) took 0.45 s for one Newton iteration at N = 10 (measure
   plan changes the moment the estimate does.
 """
 
+from collections.abc import Callable
+
 import gymnasium as gym
 import numpy as np
 import scipy.linalg
@@ -37,9 +41,11 @@ import scipy.linalg
 from controllers.f15_estimation import (
     N_FILTER_STATE,
     PARAMETER_INDEX,
+    F15EstimationModel,
     to_filter_state,
     to_plant_state,
 )
+from controllers.filters.base import KalmanFilterBase
 from controllers.numdiff import jacobian
 from controllers.pseudospectral import OptimalControlProblem
 from controllers.rhc import RecedingHorizonPolicy
@@ -58,6 +64,7 @@ __all__ = [
     "PrivilegedObservation",
     "TrimLQRPolicy",
     "euler_state_derivative",
+    "srukf_factory",
 ]
 
 # Filter-state indices kept in the reduced model (no heading, no actuator states).
@@ -284,6 +291,11 @@ class FaultAdaptiveRHC:
         self._fault = (np.ones(2), np.zeros(2))
         self._command = model.u_trim[0]
 
+    @property
+    def logs(self) -> list:
+        """The solver's decision logs (those of :attr:`rhc`)."""
+        return self.rhc.logs
+
     def _problem(self, observation, time):
         gain, offset = self._fault
         if self._built is not None:
@@ -350,7 +362,7 @@ class PrivilegedObservation(gym.Wrapper):
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (N_FILTER_STATE + 4,))
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (N_FILTER_STATE + 4,), np.float64)
 
     @staticmethod
     def _privileged(info):
@@ -366,3 +378,14 @@ class PrivilegedObservation(gym.Wrapper):
     def step(self, action):
         _, reward, terminated, truncated, info = self.env.step(action)
         return self._privileged(info), reward, terminated, truncated, info
+
+
+def srukf_factory(env: gym.Env) -> Callable[[], KalmanFilterBase]:
+    """``make_filter()`` of fresh SR-UKFs on the estimation model of ``env`` (an
+    ``F15FaultEnv``, possibly wrapped): its sensors, trim and control period, the applied
+    action as the filter's input. The model is built once; each call makes one filter."""
+    env = env.unwrapped
+    estimator = F15EstimationModel(
+        env.plant, env.config["sensors"], env.trim, dt=env.dt, action_input=True
+    )
+    return lambda: estimator.make_filter("srukf")

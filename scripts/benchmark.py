@@ -9,7 +9,10 @@ evaluations.csv). ``--json`` also prints the JSON. RL agents are the runs under 
 (default agents/pretrained/<algo>/<env>/seed<k>).
 
 ``--quick`` is the ``make demo`` configuration: both tether environments, both scenarios,
-2 evaluation seeds, every available policy (pretrained agents).
+2 evaluation seeds, every available policy (pretrained agents). The F-15
+(``--envs tether_env/F15Fault-v0``: scenarios ``locked`` and ``hard_over``) is not in it: one
+30 s episode behind the SR-UKF takes 15-25 s of wall time, which would take ``make demo`` past
+its 5 minutes.
 """
 
 import argparse
@@ -21,7 +24,7 @@ from pathlib import Path
 
 QUICK = {
     "envs": ["tether_env/RigidTetherRetrieval-v0", "tether_env/FlexibleTetherRetrieval-v0"],
-    "scenarios": ["nominal", "perturbed"],
+    "scenarios": None,  # every scenario of each environment
     "seeds": 2,
 }
 
@@ -36,26 +39,31 @@ def _policy_specs(env_id, kinds, agents_root, bench):
         elif kind == "rhc+filter":
             specs.append(bench.with_filter(bench.PolicySpec("rhc", "rhc")))
         elif kind == "rl":
-            specs += agents
-        elif kind == "rl+filter":
-            specs += [bench.with_filter(spec) for spec in agents]
+            specs += [spec for spec in agents if spec.kind == "rl"]
+        elif kind == "rl+filter":  # agents trained on the true state, and on estimates
+            specs += [bench.with_filter(spec) for spec in agents if spec.kind == "rl"]
+            specs += [spec for spec in agents if spec.kind == "rl+filter"]
     return specs
 
 
 def _rhc_costs_on_training_seeds(rl_specs, policies, bench, **backend_options):
-    """Mean receding-horizon cost per environment on the seeds the RL runs were evaluated on
-    while training (their metadata's ``eval_seeds``, perturbed starts), so that the learning
-    curves and the horizontal line compare the same episodes."""
+    """Mean receding-horizon cost per environment on the episodes the RL runs were evaluated
+    on while training (their metadata's ``eval_seeds`` on their training ``env_kwargs``: the
+    tether's perturbed starts, the F-15's training fault), so that the learning curves and the
+    horizontal line compare the same episodes."""
     seeds = defaultdict(set)
+    training_kwargs = {}
     for spec in rl_specs:
         metadata = json.loads((Path(spec.path) / "metadata.json").read_text())
         seeds[metadata["env_id"]].update(metadata["eval_seeds"])
+        training_kwargs.setdefault(metadata["env_id"], metadata["config"]["env_kwargs"])
     costs = {}
     for env, env_seeds in seeds.items():
         rhc = [spec for spec in policies.get(env, []) if spec.kind == "rhc"]
         if rhc:
+            scenario = bench.Scenario("training", training_kwargs[env])
             tasks = bench.episode_tasks(
-                [env], ["perturbed"], {env: rhc[:1]}, sorted(env_seeds), oracle=False
+                [env], [scenario], {env: rhc[:1]}, sorted(env_seeds), oracle=False
             )
             results = bench.run_tasks(tasks, progress=False, **backend_options)
             costs[env] = sum(r["record"]["cost"] for r in results) / len(results)
@@ -67,7 +75,12 @@ def main(argv=None):
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--envs", nargs="+", default=QUICK["envs"], help="environment ids")
-    parser.add_argument("--scenarios", nargs="+", default=QUICK["scenarios"], help="scenario names")
+    parser.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=QUICK["scenarios"],
+        help="scenario names (default: every scenario of each environment)",
+    )
     parser.add_argument(
         "--seeds", type=int, default=5, help="number of evaluation seeds (default: %(default)s)"
     )
@@ -84,7 +97,11 @@ def main(argv=None):
     parser.add_argument("--out", default="results", help="output directory")
     parser.add_argument("--json", action="store_true", help="print the JSON summary")
     parser.add_argument(
-        "--episode-length", type=float, default=None, help="override the episode length"
+        "--episode-length",
+        type=float,
+        default=None,
+        help="override the episode length, in the environment's unit (tether: its time unit, "
+        "1/orbit rate; F-15: s, the fault starting in [8, 12] s)",
     )
     parser.add_argument("--no-oracle", action="store_true", help="skip the oracle solves")
     parser.add_argument("--no-plots", action="store_true")
@@ -119,15 +136,27 @@ def main(argv=None):
     for env in args.envs:
         if ("rl" in kinds or "rl+filter" in kinds) and not bench.discover_agents(env, agents_root):
             print(f"note: no RL agents for {env} under {agents_root}", file=sys.stderr)
-    env_kwargs = {} if args.episode_length is None else {"episode_length": args.episode_length}
-    tasks = bench.episode_tasks(
-        args.envs,
-        args.scenarios,
-        policies,
-        EVAL_SEEDS[: args.seeds],
-        env_kwargs=env_kwargs,
-        oracle=not args.no_oracle,
-    )
+    known = {env: bench.scenarios(env) for env in args.envs}
+    unknown = sorted(set(args.scenarios or ()) - {name for s in known.values() for name in s})
+    if unknown:
+        known_names = {env: sorted(names) for env, names in known.items()}
+        sys.exit(f"unknown scenarios {unknown}; known: {known_names}")
+    tasks, episode_kwargs = [], {}
+    for env in args.envs:
+        # Each environment runs the requested scenarios it has (all by default).
+        names = [name for name in args.scenarios or known[env] if name in known[env]]
+        env_kwargs = {}
+        if args.episode_length is not None:
+            env_kwargs = {bench.ENV_FAMILIES[env].episode_length_key: args.episode_length}
+        episode_kwargs[env] = env_kwargs
+        tasks += bench.episode_tasks(
+            [env],
+            names,
+            policies,
+            EVAL_SEEDS[: args.seeds],
+            env_kwargs=env_kwargs,
+            oracle=not args.no_oracle,
+        )
     started = time.perf_counter()
     results = bench.run_tasks(
         tasks, backend=args.backend, workers=args.workers, address=args.address
@@ -136,11 +165,11 @@ def main(argv=None):
     summary = bench.summarise(results)
     config = {
         "envs": args.envs,
-        "scenarios": args.scenarios,
+        "scenarios": sorted({task.scenario.name for task in tasks}),
         "seeds": list(EVAL_SEEDS[: args.seeds]),
         "policies": kinds,
         "backend": args.backend,
-        "episode_kwargs": env_kwargs,
+        "episode_kwargs": episode_kwargs,
         "episodes": len(tasks),
         "wall_s": wall,
     }
@@ -149,7 +178,7 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     table = bench.markdown_table(summary)
     (out / "benchmark.md").write_text(table)
-    bench.write_csv(bench.summary_rows(summary), out / "benchmark.csv", bench.SUMMARY_COLUMNS)
+    bench.write_csv(bench.summary_rows(summary), out / "benchmark.csv")
     bench.write_csv([r["record"] for r in results], out / "episodes.csv")
     (out / "benchmark.json").write_text(bench.to_json(summary))
     (out / "benchmark_config.json").write_text(bench.to_json(config))
@@ -158,7 +187,7 @@ def main(argv=None):
         bench.plot_trajectories(results, out / "benchmark_trajectories.png")
         rl_specs = [s for specs in policies.values() for s in specs if s.kind == "rl"]
         reference = {}
-        if not env_kwargs:  # a shortened episode has no counterpart in the training evaluations
+        if args.episode_length is None:  # a shortened episode is not what training evaluated
             reference = _rhc_costs_on_training_seeds(
                 rl_specs,
                 policies,

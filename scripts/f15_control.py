@@ -13,43 +13,25 @@ the environment's default fault) and ``hard_over`` (it runs to +5°), at a time 
 in [8, 12] s. Reports per controller: the environment's tracking cost per step before and after
 the onset, the loss-of-control rate, the control effort (mean |a − a_trim|² per step), the
 recovery time (from onset until |roll| < 2°, |pitch error| < 1° and |altitude error| < 50 ft
-hold to the end), and the latency of each decision (filter + controller) with the misses of the
-20 ms deadline, plus the solver's own latency and its failures.
+hold to the end; :mod:`controllers.f15_metrics`, shared with the head-to-head benchmark), and
+the latency of each decision (filter + controller) with the misses of the 20 ms deadline, plus
+the solver's own latency and its failures.
 """
 
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from controllers.evaluation import TimedPolicy
+from controllers.f15_metrics import EPISODE_TIME_S, FAULTS, ONSET_S, episode_metrics, fault_onset
 from controllers.threads import pin_single_thread
 from tether_env.physics.f15 import euler_from_quaternion
 
-_DEG = np.pi / 180.0
 DEADLINE_S = 0.02
-FAULTS = {
-    "locked": {"kind": "locked", "target": "stabilator_left"},
-    "hard_over": {"kind": "hard_over", "target": "stabilator_left", "value": 5.0 * _DEG},
-}
-ONSET_S = (8.0, 12.0)
 CONTROLLERS = ("lqr", "adaptive_rhc", "oracle_rhc")
-
-
-class TimedPolicy:
-    """Records the wall time of every ``predict`` of the wrapped policy."""
-
-    def __init__(self, policy):
-        self.policy = policy
-        self.latency = []
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        start = time.perf_counter()
-        out = self.policy.predict(observation, state, episode_start, deterministic)
-        self.latency.append(time.perf_counter() - start)
-        return out
 
 
 def make_controller(name, env):
@@ -59,55 +41,17 @@ def make_controller(name, env):
         LinearF15Model,
         PrivilegedObservation,
         TrimLQRPolicy,
+        srukf_factory,
     )
-    from controllers.f15_estimation import F15EstimationModel
     from controllers.in_the_loop import FilterInTheLoop
 
     model = LinearF15Model(env.plant, env.trim)
-    estimator = F15EstimationModel(
-        env.plant, env.config["sensors"], env.trim, dt=env.dt, action_input=True
-    )
     if name == "oracle_rhc":
         rhc = FaultAdaptiveRHC(model, control_dt=env.dt)
         return rhc, PrivilegedObservation(env), rhc, None
     inner = TrimLQRPolicy(model) if name == "lqr" else FaultAdaptiveRHC(model, control_dt=env.dt)
-    looped = FilterInTheLoop(inner, lambda: estimator.make_filter("srukf"))
+    looped = FilterInTheLoop(inner, srukf_factory(env))
     return looped, env, (inner if name == "adaptive_rhc" else None), looped
-
-
-def episode_metrics(episode, env, onset):
-    """Figures of one episode (see the module docstring)."""
-    t = episode.info_array("t")[1:]
-    cost = -np.array(episode.rewards)
-    if episode.terminated:
-        cost[-1] -= env.config["crash_penalty"]
-    states = episode.info_array("state")[1:]
-    command = episode.info_array("command")[1:]
-    roll, pitch, _ = euler_from_quaternion(states[:, 6:10])
-    inside = (
-        (np.abs(roll - command[:, 0]) < 2 * _DEG)
-        & (np.abs(pitch - command[:, 1]) < 1 * _DEG)
-        & (np.abs(states[:, 2] - command[:, 2]) < 50.0)
-    )
-    after = t >= onset
-    outside_after = np.flatnonzero(after & ~inside)
-    if episode.terminated:
-        recovery = None
-    elif outside_after.size == 0:
-        recovery = 0.0
-    elif outside_after[-1] == len(t) - 1:
-        recovery = None
-    else:
-        recovery = float(t[outside_after[-1] + 1] - onset)
-    actions = np.array(episode.actions, dtype=float)
-    effort = np.sum((np.clip(actions, -1, 1) - env.action_trim) ** 2, axis=1)
-    return {
-        "cost_pre_fault": float(cost[~after].mean()) if np.any(~after) else None,
-        "cost_post_fault": float(cost[after].mean()) if np.any(after) else None,
-        "lost": bool(episode.terminated),
-        "effort": float(effort.mean()),
-        "recovery_s": recovery,
-    }
 
 
 def _stats(values):
@@ -139,7 +83,7 @@ def run_controller(name, fault, seeds, episode_time, onset=ONSET_S):
     per_seed, traces = [], []
     for seed in seeds:
         episode = rollout(run_env, timed, seed=seed)
-        onset = float(episode.infos[0]["fault"]["faults"][0]["onset"])
+        onset = fault_onset(episode)
         per_seed.append(episode_metrics(episode, env, onset))
         traces.append((episode.info_array("t"), episode.info_array("state"), onset))
     out = {
@@ -225,7 +169,9 @@ def main(argv=None):
     )
     parser.add_argument("--seeds", type=int, default=10, help="episodes per controller")
     parser.add_argument("--first-seed", type=int, default=0)
-    parser.add_argument("--episode-time", type=float, default=30.0, help="s (%(default)s)")
+    parser.add_argument(
+        "--episode-time", type=float, default=EPISODE_TIME_S, help="s (%(default)s)"
+    )
     parser.add_argument("--faults", nargs="+", default=list(FAULTS), choices=list(FAULTS))
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
     parser.add_argument(

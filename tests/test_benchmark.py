@@ -10,9 +10,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from scipy import stats
+from tiny_agents import train_tiny_ppo
 
 import agents.benchmark as bench
-from agents.training import EVAL_SEEDS, train
+from agents.training import EVAL_SEEDS
 from controllers.baselines import FeedbackLinearisedRetrieval
 
 RIGID = "tether_env/RigidTetherRetrieval-v0"
@@ -25,26 +26,14 @@ SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "benchmark.py"
 @pytest.fixture(scope="module")
 def agents_root(tmp_path_factory):
     """A tiny PPO agent in the pretrained layout <root>/ppo/<env>/seed0 (a 2048-step agent)."""
-    root = tmp_path_factory.mktemp("pretrained")
-    config = root / "ppo.yml"
-    config.write_text(
-        f"{RIGID}:\n  n_timesteps: 2048\n  n_envs: 1\n  n_steps: 512\n  batch_size: 128\n"
-        "  n_epochs: 2\n  env_kwargs: {episode_length: 0.2}\n"
-        "  wrappers: [agents.wrappers.TimeFeature]\n"
-        "  normalize: {norm_obs: true, norm_reward: true}\n"
-    )
-    train(
-        "ppo",
+    return train_tiny_ppo(
+        tmp_path_factory.mktemp("pretrained"),
         RIGID,
-        seed=0,
-        out_dir=root / "ppo" / RIGID.replace("/", "_") / "seed0",
-        config_path=config,
+        "  n_envs: 1\n  n_steps: 512\n  batch_size: 128\n  n_epochs: 2\n"
+        "  env_kwargs: {episode_length: 0.2}\n  wrappers: [agents.wrappers.TimeFeature]\n"
+        "  normalize: {norm_obs: true, norm_reward: true}\n",
         timesteps=2048,
-        eval_freq=2048,
-        eval_seeds=EVAL_SEEDS[:1],
-        progress_bar=False,
     )
-    return root
 
 
 def _specs(agents_root):
@@ -210,6 +199,30 @@ def test_sb3_evaluate_policy_agrees_with_the_runner(agents_root):
             )
             assert lengths == [20]
             np.testing.assert_allclose(-rewards[0], ours[spec.name, seed], rtol=1e-6)
+
+
+def test_an_agent_trained_on_estimates_is_scored_behind_the_filter_it_was_trained_with(tmp_path):
+    from agents.training import load_agent, make_env
+    from controllers.evaluation import rollout
+
+    scenario = bench.scenarios(RIGID)["perturbed"]
+    env_kwargs = {**scenario.env_kwargs, **SHORT, "observation": "measurement"}
+    root = train_tiny_ppo(
+        tmp_path,
+        RIGID,
+        "  n_envs: 1\n  n_steps: 128\n  batch_size: 64\n  n_epochs: 1\n"
+        f"  env_kwargs: {json.dumps(env_kwargs)}\n"
+        "  wrappers: [agents.wrappers.FilteredObservation, agents.wrappers.TimeFeature]\n"
+        "  normalize: {norm_obs: true}\n",
+        timesteps=128,
+        variant="filter",
+    )
+    (spec,) = bench.discover_agents(RIGID, root)
+    assert (spec.kind, spec.name) == ("rl+filter", "ppo on estimates")
+    record = bench.run_episode(bench.EpisodeTask(RIGID, scenario, spec, SEEDS[0], SHORT))["record"]
+    trained_on = make_env(RIGID, env_kwargs, ["agents.wrappers.FilteredObservation"])
+    direct = rollout(trained_on, load_agent(spec.path), seed=SEEDS[0])
+    assert record["cost"] == -direct.episode_return and record["fallbacks"] == 0
 
 
 def test_baseline_retrieves_the_paper_task_with_the_law_it_states():

@@ -140,7 +140,10 @@ def test_loss_of_control_terminates_with_penalty():
         if terminated:
             break
     assert terminated and not truncated and info["termination"] == "bank beyond 75 deg"
-    assert reward < -100.0
+    # The penalty plus the step's cost for each step left: crashing never pays.
+    steps_left = round((env.config["episode_time"] - info["t"]) / env.dt)
+    step_cost = (-reward - 100.0) / (1 + steps_left)
+    assert steps_left > 0 and step_cost > (75 / 10) ** 2  # at least the roll error's share
 
 
 def test_episode_is_truncated_at_the_time_limit():
@@ -204,3 +207,24 @@ def test_sensor_faults_act_on_the_observation():
     np.testing.assert_array_equal(faulty_obs[:onset], clean_obs[:onset])
     np.testing.assert_array_equal(faulty_obs[onset:, 1], clean_obs[onset - 1, 1])  # held
     assert not infos[onset]["sensor_valid"][1] and infos[onset - 1]["sensor_valid"][1]
+
+
+def test_metrics_take_the_crash_cost_out_of_the_last_step():
+    from controllers.evaluation import rollout
+    from controllers.f15_metrics import episode_metrics
+
+    class FullAileron:
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
+            return np.array([0.0, 1.0, 0.0, 0.0], np.float32), state
+
+    env = F15FaultEnv(faults=[])
+    episode = rollout(env, FullAileron(), seed=0)
+    assert episode.terminated
+    metrics = episode_metrics(episode, env, onset=0.0)
+    # The roll error grows smoothly: the last step's tracking cost, once the crash cost is
+    # taken out, continues the previous steps' (within the growth of one step).
+    previous = -np.array(episode.rewards[-3:-1])
+    n = len(episode.rewards)
+    last = metrics["cost_post_fault"] * n - (-np.sum(episode.rewards[:-1]))
+    assert previous[-1] < last < previous[-1] + 2 * (previous[-1] - previous[-2])
+    assert metrics["lost"] and metrics["recovery_s"] is None

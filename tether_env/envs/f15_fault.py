@@ -230,7 +230,9 @@ class F15FaultEnv(gym.Env):
     ``-cost`` per step, with cost = Σ wᵢ (eᵢ/sᵢ)² + 0.01 |a - a_trim|² over the errors in roll,
     pitch, altitude, airspeed, sideslip, p, q, r (scales 10°, 5°, 100 ft, 50 ft/s, 5°, 30°/s,
     10°/s, 10°/s; weights 1, 1, 1, 0.25, 0.5, 0.1, 0.1, 0.1) and a_trim the trim action. A loss of
-    control costs ``crash_penalty`` once.
+    control costs ``crash_penalty`` once plus the cost of its step for every step left in the
+    episode (as if the aircraft stayed where it was lost), so no policy gains by ending the
+    episode early.
 
     ## Starting State
 
@@ -356,9 +358,8 @@ class F15FaultEnv(gym.Env):
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.x = self._begin(options)
-        y = self.plant.h(self.x[None], self.trim.u)
-        obs = _observe([self], self.x[None], y)[0]
+        self.x, y = self._start(self._begin(options))
+        obs = _observe([self], self.x[None], y[None])[0]
         self._history = [(self.t, self.x.copy())]
         info = self._episode.info(self.x, self.t, self._command(self.t), "")
         return obs, info
@@ -371,20 +372,32 @@ class F15FaultEnv(gym.Env):
             raise ValueError(f"action must be finite, got {action}")
         action = np.clip(action, -1.0, 1.0)
         u = action_to_command(action, self.plant)
-        p = self._episode.p
-        x = self.x
-        for _ in range(round(self.dt / _PHYSICS_DT)):
-            x = self.plant.step(x, u, p, _PHYSICS_DT)
+        x, y = self._advance(u, self._episode.p)
         self.x = x
         self.steps += 1
         self.t = self.steps * self.dt
-        y = self.plant.h(x, u, p)
         obs, reward, terminated, truncated, infos = _finish([self], x[None], y[None], action[None])
         if self.render_mode is not None:
             self._history.append((self.t, x.copy()))
         if self.render_mode == "human":
             self.render()
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), infos[0]
+
+    # ------------------------------------------------------------------ the truth plant
+    # Hooks that a subclass overrides to fly another truth (JSBSim's f15:
+    # :class:`tether_env.envs.f15_jsbsim.JSBSimF15FaultEnv`); the vector env integrates
+    # :attr:`plant` itself.
+    def _start(self, x):
+        """Truth state (19,) and measurement truth (13,) at reset, from the drawn state x."""
+        return x, self.plant.h(x, self.trim.u)
+
+    def _advance(self, u, p):
+        """Truth state and measurement truth one control period after :attr:`x`, with the
+        physical control u held and the fault parameters p."""
+        x = self.x
+        for _ in range(round(self.dt / _PHYSICS_DT)):
+            x = self.plant.step(x, u, p, _PHYSICS_DT)
+        return x, self.plant.h(x, u, p)
 
     def render(self):
         if self.render_mode is None:
@@ -408,8 +421,12 @@ def _finish(envs, x, y, actions):
     cost = _cost(y, x, actions, commands, envs[0].action_trim)
     reasons = _envelope_exceeded(y, x, config["altitude_ft"] - 2000.0)
     terminated = reasons != ""
-    cost = cost + terminated * config["crash_penalty"]
     times = np.array([env.t for env in envs])
+    # A loss of control also costs this step's cost for every step left, as if the aircraft
+    # stayed where it was lost: otherwise ending the episode early would be cheaper than flying
+    # on with large errors, and an agent would learn to crash.
+    steps_left = np.round((config["episode_time"] - times) / envs[0].dt)
+    cost = cost + terminated * (config["crash_penalty"] + steps_left * cost)
     truncated = ~terminated & (times >= config["episode_time"] - 1e-9)
     for env, xi in zip(envs, x, strict=True):
         env._episode.update_faults(env.t, xi)

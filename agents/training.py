@@ -12,10 +12,14 @@ writes to one directory::
                        environment-side wrappers (what the agent observes: see agents.wrappers)
     tb/                TensorBoard logs
 
-Running the same command again resumes from the last checkpoint. :func:`load_agent` returns an
-:class:`AgentPolicy`, an SB3-style ``predict`` on the raw environment's observations (it applies
-the time feature and the frozen normalisation itself), so the benchmark scores it exactly like
-the model-based policies.
+Running the same command again resumes from the last checkpoint. A configuration with
+``init_from: <run directory>`` (``{seed}`` is replaced by the training seed; relative to the
+project root) starts from that run's model and normalisation and continues its step count and
+wall time, so the training cost reported includes the run it started from.
+
+:func:`load_agent` returns an :class:`AgentPolicy`, an SB3-style ``predict`` on the raw
+environment's observations (it applies the time feature and the frozen normalisation itself), so
+the benchmark scores it exactly like the model-based policies.
 
 torch and stable-baselines3 are imported inside the functions: they take 3-4 s to import.
 """
@@ -55,10 +59,11 @@ __all__ = [
 ]
 
 ALGORITHMS = ("ppo", "sac", "td3")
-CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+CONFIG_DIR = PROJECT_ROOT / "agents" / "configs"
 #: Published evaluation seeds, disjoint from the training seeds (0, 1, 2, ...).
 EVAL_SEEDS = tuple(range(10_000, 10_020))
-_ENV_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "wrappers", "normalize")
+_ENV_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "wrappers", "normalize", "init_from")
 
 
 @dataclass
@@ -73,6 +78,7 @@ class AgentConfig:
     env_kwargs: dict = field(default_factory=dict)
     wrappers: list = field(default_factory=list)
     normalize: dict | bool = False
+    init_from: str | None = None
     hyperparameters: dict = field(default_factory=dict)
 
 
@@ -268,16 +274,33 @@ def train(
         seed=seed,
     )
     resuming = (out / "model.zip").exists()
+    # A run that starts from another (``init_from``) continues its model, normalisation, step
+    # count and wall time: its training cost includes the run it started from.
+    source = out if resuming else None
+    if source is None and config.init_from is not None:
+        source = PROJECT_ROOT / config.init_from.format(seed=seed)
+        if not (source / "model.zip").exists():
+            raise FileNotFoundError(f"init_from: no model.zip in {source}")
     normalize_kwargs = config.normalize if isinstance(config.normalize, dict) else {}
     hyper = dict(config.hyperparameters)
-    if resuming and config.normalize:
-        venv = VecNormalize.load(str(out / "vecnormalize.pkl"), venv)
+    if source is not None and config.normalize:
+        venv = VecNormalize.load(str(source / "vecnormalize.pkl"), venv)
     elif config.normalize:
         venv = VecNormalize(venv, gamma=hyper.get("gamma", 0.99), **normalize_kwargs)
     vec_normalize = venv if isinstance(venv, VecNormalize) else None
-    if resuming:
-        model = classes[algo].load(out / "model.zip", env=venv, device="cpu")
-        if (out / "replay_buffer.pkl").exists():
+    if source is not None:
+        # The observation space's bounds may differ from the source's (estimates instead of
+        # states, same shape); the network only depends on the shape.
+        model = classes[algo].load(
+            source / "model.zip",
+            env=venv,
+            device="cpu",
+            custom_objects={
+                "observation_space": venv.observation_space,
+                "tensorboard_log": str(out / "tb"),
+            },
+        )
+        if resuming and (out / "replay_buffer.pkl").exists():
             model.load_replay_buffer(out / "replay_buffer.pkl")
     else:
         noise_std = hyper.pop("action_noise_std", None)
@@ -299,10 +322,10 @@ def train(
     env_steps = _wrapper_attribute(probe, TimeFeature, "max_steps")
     action_center = _wrapper_attribute(probe, CenteredAction, "center")
     metadata_path = out / "metadata.json"
-    metadata = (
-        json.loads(metadata_path.read_text())
-        if metadata_path.exists()
-        else {
+    if metadata_path.exists():
+        metadata = json.loads(metadata_path.read_text())
+    else:
+        metadata = {
             "algo": algo,
             "env_id": env_id,
             "seed": seed,
@@ -315,7 +338,14 @@ def train(
                 "hyperparameters": config.hyperparameters,
             },
         }
-    )
+        if source is not None:
+            started_from = json.loads((source / "metadata.json").read_text())
+            metadata["wall_s"] = started_from["wall_s"]
+            metadata["init_from"] = {
+                "path": config.init_from.format(seed=seed),
+                "timesteps": started_from["timesteps"],
+                "wall_s": started_from["wall_s"],
+            }
     started = time.perf_counter()
     wall_before = metadata["wall_s"]
 
@@ -383,7 +413,7 @@ def train(
             remaining,
             callback=EvaluateAndCheckpoint(),
             progress_bar=progress_bar,
-            reset_num_timesteps=not resuming,
+            reset_num_timesteps=source is None,
             tb_log_name=f"{algo}_seed{seed}",
         )
     if last_evaluated_timesteps() != model.num_timesteps:

@@ -1,9 +1,14 @@
 # PPO trained on the square-root UKF's estimates: the measurement-observation tether envs with
 # agents.wrappers.FilteredObservation in front of the agent (the same filter as the benchmark's
 # "+filter" policies, controllers.tether_estimation.tether_filter_factory). Otherwise the
-# hyperparameters of ../ppo.yml; fewer steps, because every step also runs the filter.
+# hyperparameters of ../ppo.yml. Each seed starts from the state-trained agent of the same seed
+# (init_from) and trains on estimates for ~200k (rigid) / ~100k (flexible) more steps: from
+# scratch, 400k steps on estimates left seed 0 at the tumbling cost (151 on the evaluation seeds;
+# the state-trained seeds stood at 86-119 at 400k and needed ~1M). n_timesteps is the total, the
+# state-trained steps included.
 tether_env/RigidTetherRetrieval-v0:
-  n_timesteps: 400000
+  n_timesteps: 1200000
+  init_from: agents/pretrained/ppo/tether_env_RigidTetherRetrieval-v0/seed{seed}
   n_envs: 8
   policy: MlpPolicy
   env_kwargs:
@@ -25,7 +30,8 @@ tether_env/RigidTetherRetrieval-v0:
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  n_timesteps: 200000
+  n_timesteps: 600000
+  init_from: agents/pretrained/ppo/tether_env_FlexibleTetherRetrieval-v0/seed{seed}
   n_envs: 4
   policy: MlpPolicy
   env_kwargs:

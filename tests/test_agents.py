@@ -199,6 +199,53 @@ def test_an_agent_trained_on_the_f15_acts_on_the_privileged_layout_about_the_tri
     np.testing.assert_allclose(action, centered_action(raw[0], env.unwrapped.action_trim), 1e-6)
 
 
+def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_path):
+    state_config = tmp_path / "state.yml"
+    state_config.write_text(
+        f"{RIGID}:\n  n_timesteps: 256\n  n_envs: 1\n  n_steps: 128\n  batch_size: 64\n"
+        "  env_kwargs: {episode_length: 0.2}\n  wrappers: [agents.wrappers.TimeFeature]\n"
+        "  normalize: {norm_obs: true}\n"
+    )
+    kwargs = dict(eval_freq=10**6, eval_seeds=EVAL_SEEDS[:1], progress_bar=False)
+    source = train(
+        "ppo", RIGID, seed=1, out_dir=tmp_path / "seed1", config_path=state_config, **kwargs
+    )
+    estimate_config = tmp_path / "estimates.yml"
+    estimate_config.write_text(
+        f"{RIGID}:\n  n_timesteps: 512\n  init_from: {tmp_path / 'seed'}{{seed}}\n  n_envs: 1\n"
+        "  n_steps: 128\n  batch_size: 64\n"
+        "  env_kwargs: {episode_length: 0.2, observation: measurement}\n"
+        "  wrappers: [agents.wrappers.FilteredObservation, agents.wrappers.TimeFeature]\n"
+        "  normalize: {norm_obs: true}\n"
+    )
+    # With no steps to add, the continued run is the source agent itself.
+    run = train(
+        "ppo",
+        RIGID,
+        seed=1,
+        out_dir=tmp_path / "same",
+        config_path=estimate_config,
+        timesteps=256,
+        **kwargs,
+    )
+    first, copy = load_agent(source), load_agent(run)
+    observation = np.array([0.05, -0.01, 0.95, 0.0])
+    np.testing.assert_array_equal(
+        first.predict(observation, episode_start=True)[0],
+        copy.predict(observation, episode_start=True)[0],
+    )
+    run = train(
+        "ppo", RIGID, seed=1, out_dir=tmp_path / "more", config_path=estimate_config, **kwargs
+    )
+    before = json.loads((source / "metadata.json").read_text())
+    after = json.loads((run / "metadata.json").read_text())
+    assert after["init_from"]["timesteps"] == before["timesteps"] == 256
+    assert after["timesteps"] == 512 and after["wall_s"] > before["wall_s"]
+    assert after["environment_wrappers"] == ["agents.wrappers.FilteredObservation"]
+    with pytest.raises(FileNotFoundError, match="init_from"):
+        train("ppo", RIGID, seed=2, out_dir=tmp_path / "x", config_path=estimate_config, **kwargs)
+
+
 def test_training_seeds_as_parallel_tasks_give_the_same_agents_on_every_backend(tmp_path):
     from script_loading import load_script
 

@@ -63,18 +63,13 @@ def main(argv=None):
     batched_rate = _rate(batched, args.seconds)
 
     try:
-        import jsbsim
-    except ImportError:
-        jsbsim_rate = float("nan")
+        import jsbsim  # noqa: F401
+    except ImportError:  # the ratios print as nan: there is no peer to measure
+        jsbsim_rate, jsbsim_dt = float("nan"), float("nan")
     else:
-        fdm = jsbsim.FGFDMExec(None)
-        fdm.set_debug_level(0)
-        fdm.load_model("f15")
-        fdm["ic/h-sl-ft"] = 20_000.0
-        fdm["ic/vt-fps"] = 780.0
-        fdm.run_ic()
-        fdm["propulsion/set-running"] = -1
-        fdm["simulation/do_simple_trim"] = 1
+        from tether_env.envs.f15_jsbsim import load_f15, trim_level
+
+        fdm = trim_level(load_f15(integrator=None), 20_000.0, airspeed_fps=780.0)
 
         def jsbsim_steps():
             for _ in range(200):

@@ -11,15 +11,21 @@ Scenarios:
   stabilator locks where it is at a time drawn uniformly in [6, 10] s.
 - B: degraded sensors at 10 Hz (no vanes, no accelerometers); the left stabilator goes hard over
   to +5° at the same times (the SAS alone loses the aircraft at +10°).
+- A_jsbsim, the robustness row: scenario A with JSBSim's own f15 as the truth plant
+  (:class:`tether_env.envs.f15_jsbsim.JSBSimF15FaultEnv`; the fault is realised through JSBSim's
+  surface commands), our model still inside the filters and the SAS: model mismatch. Skipped,
+  with a message, when the ``jsbsim`` package is not installed.
 
 Filters: our SR-UKF (α = 1), our SR-UKF with α = 1e-3, our EKF (complex-step Jacobians), our
 UKF, and FilterPy's UKF (α = 1; it calls the model once per sigma point, so by default it runs on
-the first seed only, ``--filterpy-seeds``; ``--filterpy-steps`` shortens its runs). Prints a
+the first seed only, ``--filterpy-seeds``, and not in the robustness row: it checks the filter,
+not the plant; ``--filterpy-steps`` shortens its runs). Prints a
 table per scenario; ``--json`` writes the figures, ``--plot DIR`` the figures of one seed and
 RMSE bars.
 """
 
 import argparse
+import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -35,6 +41,11 @@ SCENARIOS = {
         "sensors": "degraded",
         "fault": {"kind": "hard_over", "target": "stabilator_left", "value": 5.0 * _DEG},
     },
+    "A_jsbsim": {
+        "sensors": "full",
+        "fault": {"kind": "locked", "target": "stabilator_left"},
+        "truth": "jsbsim",
+    },
 }
 ONSET_S = (6.0, 10.0)
 FILTER_LABELS = {
@@ -44,14 +55,17 @@ FILTER_LABELS = {
     "ukf": "UKF",
     "filterpy_ukf": "FilterPy UKF",
 }
+TRUTH_LABELS = {"ours": "ours (F15Plant)", "jsbsim": "JSBSim's f15"}
 
 
 def make_env(scenario: str, episode_time: float, onset=ONSET_S):
-    from tether_env.envs.f15_fault import F15FaultEnv
-
     spec = SCENARIOS[scenario]
+    if spec.get("truth") == "jsbsim":
+        from tether_env.envs.f15_jsbsim import JSBSimF15FaultEnv as environment
+    else:
+        from tether_env.envs.f15_fault import F15FaultEnv as environment
     fault = dict(spec["fault"], onset=tuple(onset))
-    return F15FaultEnv(episode_time=episode_time, faults=[fault], sensors=spec["sensors"])
+    return environment(episode_time=episode_time, faults=[fault], sensors=spec["sensors"])
 
 
 def run_scenario(
@@ -104,6 +118,7 @@ def run_scenario(
     out = {
         "sensors": SCENARIOS[scenario]["sensors"],
         "fault": SCENARIOS[scenario]["fault"]["kind"],
+        "truth": SCENARIOS[scenario].get("truth", "ours"),
         "seeds": list(seeds),
         "lost_aircraft": int(sum(f.terminated for f in flights)),
         "filters": filters,
@@ -124,7 +139,8 @@ def _fmt(value, digits=3):
 def print_table(name: str, result: dict, file=sys.stdout):
     print(
         f"\nScenario {name}: {result['sensors']} sensors, {result['fault']} left stabilator, "
-        f"{len(result['seeds'])} seeds ({result['lost_aircraft']} flights lost)",
+        f"truth plant {TRUTH_LABELS[result['truth']]}, {len(result['seeds'])} seeds "
+        f"({result['lost_aircraft']} flights lost)",
         file=file,
     )
     header = (
@@ -230,7 +246,9 @@ def main(argv=None):
     parser.add_argument("--seeds", type=int, default=20, help="Monte Carlo runs (%(default)s)")
     parser.add_argument("--first-seed", type=int, default=0, help="seeds are consecutive")
     parser.add_argument("--episode-time", type=float, default=20.0, help="s (%(default)s)")
-    parser.add_argument("--scenarios", nargs="+", default=["A", "B"], choices=sorted(SCENARIOS))
+    parser.add_argument(
+        "--scenarios", nargs="+", default=list(SCENARIOS), choices=sorted(SCENARIOS)
+    )
     parser.add_argument(
         "--filterpy-seeds", type=int, default=1, help="seeds FilterPy's UKF runs on (%(default)s)"
     )
@@ -249,11 +267,18 @@ def main(argv=None):
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     results, examples = {}, {}
     for name in args.scenarios:
+        jsbsim_truth = SCENARIOS[name].get("truth") == "jsbsim"
+        if jsbsim_truth and importlib.util.find_spec("jsbsim") is None:
+            print(
+                f"jsbsim is not installed (extra 'jsbsim'): scenario {name} skipped",
+                file=sys.stderr,
+            )
+            continue
         result, record, runs = run_scenario(
             name,
             seeds,
             args.episode_time,
-            min(args.filterpy_seeds, args.seeds),
+            0 if jsbsim_truth else min(args.filterpy_seeds, args.seeds),
             args.filterpy_steps,
             args.onset,
         )

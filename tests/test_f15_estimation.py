@@ -140,7 +140,7 @@ def test_estimation_script_figures_on_one_seed(tmp_path):
     out = tmp_path / "estimation.json"
     load_script("estimation.py").main(
         ["--seeds", "1", "--episode-time", "2.6", "--onset", "1.2", "1.2",
-         "--filterpy-steps", "8", "--json", str(out)],
+         "--filterpy-steps", "8", "--scenarios", "A", "B", "--json", str(out)],
     )  # fmt: skip
     document = json.loads(out.read_text())
     assert set(document["scenarios"]) == {"A", "B"}

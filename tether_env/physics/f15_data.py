@@ -124,7 +124,8 @@ class EngineData:
     """Turbine thrust tables (JSBSim FGTurbine without afterburner).
 
     Thrust = ``mil_thrust`` * (idle + (1 - idle) * mil * n2norm²) with ``idle`` and ``mil`` the
-    tables in (Mach, density altitude ft), as FGTurbine computes it.
+    tables in (Mach, density altitude ft), as FGTurbine computes it; n2norm = (N2 - ``idle_n2``)
+    / (``max_n2`` - ``idle_n2``) is the engine power level (N2 in percent).
     """
 
     mil_thrust_lbf: float
@@ -133,6 +134,8 @@ class EngineData:
     idle: np.ndarray
     mil: np.ndarray
     locations_structural_ft: np.ndarray
+    idle_n2: float
+    max_n2: float
 
 
 @dataclass(frozen=True)
@@ -257,6 +260,8 @@ def _engine(root, directory):
         idle=_resample_2d(*idle, mach, altitude),
         mil=_resample_2d(*mil, mach, altitude),
         locations_structural_ft=np.array([_point(e.find("thruster/location")) for e in engines]),
+        idle_n2=_number(engine_root, "idlen2"),
+        max_n2=_number(engine_root, "maxn2"),
     )
 
 

@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from controllers.filters.base import FilterStats
+from controllers.in_the_loop import advance_filter
 
 __all__ = [
     "AGENT_SIDE_WRAPPERS",
@@ -129,9 +130,10 @@ class FilteredObservation(gym.Wrapper):
 
     Trains an agent on what it will see behind :class:`controllers.in_the_loop.FilterInTheLoop`:
     at reset a fresh filter takes the first measurement; at each step it predicts with the
-    action applied and updates with the new measurement, exactly as ``FilterInTheLoop`` does, so
-    an agent trained here and then evaluated behind ``FilterInTheLoop`` with the same filter
-    sees the same estimates.
+    action applied and updates with the new measurement (restarting a filter that diverges),
+    exactly as ``FilterInTheLoop`` does (:func:`controllers.in_the_loop.advance_filter`), so an
+    agent trained here and then evaluated behind ``FilterInTheLoop`` with the same filter sees
+    the same estimates.
 
     Parameters
     ----------
@@ -145,6 +147,8 @@ class FilteredObservation(gym.Wrapper):
     ----------
     stats : FilterStats
         Filter counters summed over every episode (numerical fallbacks included).
+    restarts : int
+        Filters that diverged and were restarted from the measurement.
     """
 
     def __init__(
@@ -157,6 +161,7 @@ class FilteredObservation(gym.Wrapper):
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float64)
         self._past_stats = FilterStats()
         self._filter = None
+        self.restarts = 0
 
     @property
     def stats(self) -> FilterStats:
@@ -173,8 +178,13 @@ class FilteredObservation(gym.Wrapper):
 
     def step(self, action):
         measurement, reward, terminated, truncated, info = self.env.step(action)
-        self._filter.predict(np.asarray(action))
-        self._filter.update(np.asarray(measurement, dtype=float))
+        current = self._filter
+        self._filter, restarted = advance_filter(
+            current, self.make_filter, np.asarray(action), np.asarray(measurement, dtype=float)
+        )
+        if restarted:
+            self._past_stats = self._past_stats + current.stats
+            self.restarts += 1
         return self._filter.x.copy(), reward, terminated, truncated, info
 
 

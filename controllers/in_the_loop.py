@@ -5,9 +5,41 @@ from typing import Any
 
 import numpy as np
 
-from controllers.filters.base import FilterStats, KalmanFilterBase
+from controllers.filters.base import FilterDivergence, FilterStats, KalmanFilterBase
 
-__all__ = ["FilterInTheLoop"]
+__all__ = ["DIVERGENCES", "FilterInTheLoop", "advance_filter"]
+
+DIVERGENCES = (FilterDivergence, np.linalg.LinAlgError)
+"""What a filter raises when it cannot go on: non-finite model values, an unrepairable
+covariance."""
+
+
+def advance_filter(
+    filt: KalmanFilterBase,
+    make_filter: Callable[[], KalmanFilterBase],
+    action: Any,
+    measurement: np.ndarray,
+) -> tuple[KalmanFilterBase, bool]:
+    """One in-the-loop step: predict with the action applied, update with the new measurement.
+
+    A filter that diverges on the way (:data:`DIVERGENCES`) is replaced by a fresh one from
+    ``make_filter`` that takes this measurement as its first: the policy keeps acting on an
+    estimate (a poor one for a few steps) instead of the episode ending in an exception.
+
+    Returns
+    -------
+    filter, restarted
+        The filter to use from now on (``filt`` itself unless it diverged) and whether it was
+        restarted; the caller counts the restarts and keeps the diverged filter's stats.
+    """
+    try:
+        filt.predict(action)
+        filt.update(measurement)
+        return filt, False
+    except DIVERGENCES:
+        fresh = make_filter()
+        fresh.update(measurement)
+        return fresh, True
 
 
 class FilterInTheLoop:
@@ -17,8 +49,9 @@ class FilterInTheLoop:
     of a batched observation) it keeps one filter: where ``episode_start`` is true (and on the
     first call) it makes a fresh filter, whose ``x0``/``P0`` is the prior of the first
     measurement, and updates it; otherwise it predicts with the action it returned last for that
-    row, then updates. The wrapped policy sees the estimate, optionally followed by the diagonal
-    of its covariance, in place of the observation.
+    row, then updates (:func:`advance_filter`: a filter that diverges is restarted from the
+    measurement and counted in ``restarts``). The wrapped policy sees the estimate, optionally
+    followed by the diagonal of its covariance, in place of the observation.
 
     Parameters
     ----------
@@ -38,6 +71,8 @@ class FilterInTheLoop:
         Current estimates and the diagonals of their covariances.
     stats : FilterStats
         Counters summed over every filter this wrapper made, including those of past episodes.
+    restarts : int
+        Filters that diverged and were restarted from the measurement.
     """
 
     def __init__(
@@ -57,6 +92,7 @@ class FilterInTheLoop:
         self.filters: list[KalmanFilterBase] = []
         self._last_action: np.ndarray | None = None
         self._past_stats = FilterStats()
+        self.restarts = 0
 
     @property
     def estimates(self) -> np.ndarray:
@@ -117,9 +153,15 @@ class FilterInTheLoop:
         for i, z in enumerate(measurements):
             if starts[i]:
                 self._start_episode(i)
-            else:
-                self.filters[i].predict(self._last_action[i])
-            self.filters[i].update(z)
+                self.filters[i].update(z)
+                continue
+            current = self.filters[i]
+            self.filters[i], restarted = advance_filter(
+                current, self.make_filter, self._last_action[i], z
+            )
+            if restarted:
+                self._past_stats = self._past_stats + current.stats
+                self.restarts += 1
         inputs = self.estimates
         if self.include_variance:
             inputs = np.hstack([inputs, self.variances])

@@ -172,3 +172,27 @@ def test_runs_under_sb3_evaluate_policy_on_pendulum():
     # The callback runs after env.step: one model step from the estimate must land on the truth.
     # After a few steps from its vague prior (P0 = 4 I) each filter locks on.
     assert len(errors) > 100 and np.median(errors) < 1e-2 and np.max(errors[-20:]) < 1e-2
+
+
+def test_a_diverging_filter_is_restarted_from_the_measurement_and_counted():
+    """A process model that cannot represent a state (non-finite beyond |x| > 2): the filter
+    raises FilterDivergence, the wrapper restarts it from that step's measurement."""
+
+    def fragile_fx(X, u):
+        out = _fx(X, u)
+        return np.where(np.abs(X[..., :1]) > 2.0, np.inf, out)
+
+    def make_filter():
+        return SquareRootUKF(fragile_fx, _hx, Q, R, X0, P0)
+
+    policy = LinearFeedback(GAIN)
+    wrapper = FilterInTheLoop(policy, make_filter)
+    wrapper.predict(np.array([0.1]), episode_start=np.array([True]))
+    first = wrapper.filters[0]
+    wrapper.predict(np.array([5.0]), episode_start=np.array([False]))  # fine: predict, update
+    wrapper.predict(np.array([5.0]), episode_start=np.array([False]))  # sigma points beyond 2
+    assert wrapper.restarts == 1 and wrapper.filters[0] is not first
+    fresh = make_filter()
+    fresh.update(np.array([5.0]))
+    np.testing.assert_array_equal(wrapper.estimates[0], fresh.x)
+    assert wrapper.stats.updates == 3  # the diverged filter's two and the fresh one's

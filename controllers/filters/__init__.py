@@ -8,7 +8,12 @@
 """
 
 from controllers.filters.augmented import AugmentedModel, augment_with_parameters
-from controllers.filters.base import FilterStats, KalmanFilterBase, SigmaPointFilterBase
+from controllers.filters.base import (
+    FilterDivergence,
+    FilterStats,
+    KalmanFilterBase,
+    SigmaPointFilterBase,
+)
 from controllers.filters.ekf import ExtendedKalmanFilter
 from controllers.filters.sigma_points import (
     SigmaWeights,
@@ -23,6 +28,7 @@ from controllers.filters.ukf import UnscentedKalmanFilter
 __all__ = [
     "AugmentedModel",
     "ExtendedKalmanFilter",
+    "FilterDivergence",
     "FilterStats",
     "KalmanFilterBase",
     "SigmaPointFilterBase",

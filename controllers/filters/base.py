@@ -17,6 +17,7 @@ from controllers.filters.sigma_points import psd_factor, scaled_weights
 
 __all__ = [
     "CovarianceFormMixin",
+    "FilterDivergence",
     "FilterStats",
     "KalmanFilterBase",
     "SigmaPointFilterBase",
@@ -29,6 +30,11 @@ Residual = Callable[[np.ndarray, np.ndarray], np.ndarray]
 MeanFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 _MISSING_POLICIES = ("raise", "skip")
+
+
+class FilterDivergence(ValueError):
+    """The filter cannot go on: its process or measurement model returned non-finite values at
+    its sigma points or estimate (a state the model cannot represent)."""
 
 
 @dataclass
@@ -229,7 +235,7 @@ class KalmanFilterBase(ABC):
         if out.shape != X.shape:
             raise ValueError(f"fx must map shape {X.shape} to {X.shape}, returned {out.shape}")
         if not np.isfinite(out).all():
-            raise ValueError("fx returned non-finite values")
+            raise FilterDivergence("fx returned non-finite values")
         return out
 
     def _measure(self, X: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
@@ -239,7 +245,7 @@ class KalmanFilterBase(ABC):
                 f"hx must map shape {X.shape} to {(X.shape[0], self.dim_z)}, returned {out.shape}"
             )
         if not np.isfinite(out).all():
-            raise ValueError("hx returned non-finite values")
+            raise FilterDivergence("hx returned non-finite values")
         return out if rows is None else out[:, rows]
 
     def _measurement(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:

@@ -332,6 +332,7 @@ def train(
             "wall_s": 0.0,
             "eval_seeds": list(eval_seeds),
             "config": {
+                "n_envs": config.n_envs,
                 "env_kwargs": config.env_kwargs,
                 "wrappers": config.wrappers,
                 "normalize": config.normalize,

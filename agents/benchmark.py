@@ -1085,7 +1085,8 @@ def markdown_table(summary: dict) -> str:
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
         for name, entry in summary["envs"][env_id]["policies"].items():
-            if "training" in entry and entry["kind"] == "rl":
+            # "<algo>+filter" is an "rl" policy behind the filter: the same training.
+            if "training" in entry and not name.endswith("+filter"):
                 steps, wall = entry["training"]["timesteps"], entry["training"]["wall_s"]
                 lines.append(
                     f"- {name} training cost: {len(steps)} seeds, {np.mean(steps):,.0f} "

@@ -529,7 +529,7 @@ def _solver_counts(policy) -> tuple[int, int]:
         failures += sum(log.failures for log in policy.logs)
         fallbacks += sum(log.fallbacks for log in policy.logs)
     if hasattr(policy, "make_filter"):  # FilterInTheLoop: repairs and restarts of its filters
-        fallbacks += policy.stats.fallbacks + policy.restarts
+        fallbacks += policy.stats.fallbacks
         inner_failures, inner_fallbacks = _solver_counts(policy.policy)
         failures += inner_failures
         fallbacks += inner_fallbacks

@@ -146,9 +146,7 @@ class FilteredObservation(gym.Wrapper):
     Attributes
     ----------
     stats : FilterStats
-        Filter counters summed over every episode (numerical fallbacks included).
-    restarts : int
-        Filters that diverged and were restarted from the measurement.
+        Filter counters summed over every episode (numerical fallbacks and restarts included).
     """
 
     def __init__(
@@ -161,7 +159,6 @@ class FilteredObservation(gym.Wrapper):
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float64)
         self._past_stats = FilterStats()
         self._filter = None
-        self.restarts = 0
 
     @property
     def stats(self) -> FilterStats:
@@ -178,13 +175,9 @@ class FilteredObservation(gym.Wrapper):
 
     def step(self, action):
         measurement, reward, terminated, truncated, info = self.env.step(action)
-        current = self._filter
-        self._filter, restarted = advance_filter(
-            current, self.make_filter, np.asarray(action), np.asarray(measurement, dtype=float)
+        self._filter = advance_filter(
+            self._filter, self.make_filter, np.asarray(action), np.asarray(measurement, dtype=float)
         )
-        if restarted:
-            self._past_stats = self._past_stats + current.stats
-            self.restarts += 1
         return self._filter.x.copy(), reward, terminated, truncated, info
 
 

@@ -19,27 +19,28 @@ def advance_filter(
     make_filter: Callable[[], KalmanFilterBase],
     action: Any,
     measurement: np.ndarray,
-) -> tuple[KalmanFilterBase, bool]:
+) -> KalmanFilterBase:
     """One in-the-loop step: predict with the action applied, update with the new measurement.
 
     A filter that diverges on the way (:data:`DIVERGENCES`) is replaced by a fresh one from
     ``make_filter`` that takes this measurement as its first: the policy keeps acting on an
-    estimate (a poor one for a few steps) instead of the episode ending in an exception.
+    estimate (a poor one for a few steps) instead of the episode ending in an exception. The
+    fresh filter carries the diverged one's counters on, plus one ``restarts``.
 
     Returns
     -------
-    filter, restarted
-        The filter to use from now on (``filt`` itself unless it diverged) and whether it was
-        restarted; the caller counts the restarts and keeps the diverged filter's stats.
+    filter
+        The filter to use from now on: ``filt`` itself unless it diverged.
     """
     try:
         filt.predict(action)
         filt.update(measurement)
-        return filt, False
+        return filt
     except DIVERGENCES:
         fresh = make_filter()
+        fresh.stats = filt.stats + FilterStats(restarts=1)
         fresh.update(measurement)
-        return fresh, True
+        return fresh
 
 
 class FilterInTheLoop:
@@ -50,7 +51,7 @@ class FilterInTheLoop:
     first call) it makes a fresh filter, whose ``x0``/``P0`` is the prior of the first
     measurement, and updates it; otherwise it predicts with the action it returned last for that
     row, then updates (:func:`advance_filter`: a filter that diverges is restarted from the
-    measurement and counted in ``restarts``). The wrapped policy sees the estimate, optionally
+    measurement and counted in ``stats.restarts``). The wrapped policy sees the estimate, optionally
     followed by the diagonal of its covariance, in place of the observation.
 
     Parameters
@@ -71,8 +72,6 @@ class FilterInTheLoop:
         Current estimates and the diagonals of their covariances.
     stats : FilterStats
         Counters summed over every filter this wrapper made, including those of past episodes.
-    restarts : int
-        Filters that diverged and were restarted from the measurement.
     """
 
     def __init__(
@@ -92,7 +91,6 @@ class FilterInTheLoop:
         self.filters: list[KalmanFilterBase] = []
         self._last_action: np.ndarray | None = None
         self._past_stats = FilterStats()
-        self.restarts = 0
 
     @property
     def estimates(self) -> np.ndarray:
@@ -155,13 +153,9 @@ class FilterInTheLoop:
                 self._start_episode(i)
                 self.filters[i].update(z)
                 continue
-            current = self.filters[i]
-            self.filters[i], restarted = advance_filter(
-                current, self.make_filter, self._last_action[i], z
+            self.filters[i] = advance_filter(
+                self.filters[i], self.make_filter, self._last_action[i], z
             )
-            if restarted:
-                self._past_stats = self._past_stats + current.stats
-                self.restarts += 1
         inputs = self.estimates
         if self.include_variance:
             inputs = np.hstack([inputs, self.variances])

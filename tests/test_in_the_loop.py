@@ -191,8 +191,9 @@ def test_a_diverging_filter_is_restarted_from_the_measurement_and_counted():
     first = wrapper.filters[0]
     wrapper.predict(np.array([5.0]), episode_start=np.array([False]))  # fine: predict, update
     wrapper.predict(np.array([5.0]), episode_start=np.array([False]))  # sigma points beyond 2
-    assert wrapper.restarts == 1 and wrapper.filters[0] is not first
+    assert wrapper.stats.restarts == 1 and wrapper.filters[0] is not first
     fresh = make_filter()
     fresh.update(np.array([5.0]))
     np.testing.assert_array_equal(wrapper.estimates[0], fresh.x)
     assert wrapper.stats.updates == 3  # the diverged filter's two and the fresh one's
+    assert wrapper.stats.fallbacks == 1  # a restart is a numerical fallback

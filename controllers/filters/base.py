@@ -54,6 +54,9 @@ class FilterStats:
         needs a negative centre weight (alpha < 0.5176 at beta = 2, kappa = 0).
     singular_innovation : int
         Times the innovation covariance was singular and the gain used a pseudo-inverse.
+    restarts : int
+        Times a filter in the loop diverged and was replaced by a fresh one that carries these
+        counters on (:func:`controllers.in_the_loop.advance_filter`).
     """
 
     predicts: int = 0
@@ -61,11 +64,12 @@ class FilterStats:
     skipped_rows: int = 0
     covariance_repairs: int = 0
     singular_innovation: int = 0
+    restarts: int = 0
 
     @property
     def fallbacks(self) -> int:
         """Total number of numerical fallbacks."""
-        return self.covariance_repairs + self.singular_innovation
+        return self.covariance_repairs + self.singular_innovation + self.restarts
 
     def as_dict(self) -> dict[str, int]:
         counts = {f.name: getattr(self, f.name) for f in fields(self)}

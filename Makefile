@@ -1,6 +1,9 @@
 # tether-rhc: make demo | make test | make bench
 # Every target first runs an idempotent bootstrap of .venv (a no-op when pyproject.toml is unchanged).
-PYTHON ?= python3
+# The first interpreter on PATH that runs and is at least 3.11 (pyproject's requires-python);
+# 3.11 first, because our machines keep the CPU wheel of torch for it.  `make PYTHON=...` overrides.
+PYTHON ?= $(firstword $(foreach p,python3.11 python3.12 python3.13 python3,\
+	$(shell $(p) -c 'import sys; print("$(p)") if sys.version_info >= (3, 11) else None' 2>/dev/null)))
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
@@ -16,12 +19,15 @@ all: test
 bootstrap: $(STAMP)
 
 $(STAMP): pyproject.toml
+	@test -n "$(PYTHON)" || { echo "tether-rhc needs Python >= 3.11: none of python3.11, python3.12, python3.13, python3 on PATH is one; run make PYTHON=/path/to/python3.11" >&2; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	# torch first, exactly this version: it is the CPU wheel; anything else pulls a CUDA build.
-	$(BIN)/python -m pip install --quiet "torch==2.13.0"
+	# The CPU wheel of torch first, where a local wheel or index has it (ours do); otherwise the
+	# project's torch range below resolves as usual.
+	$(BIN)/python -m pip install --quiet "torch==2.13.0+cpu" 2>/dev/null \
+		|| echo "no CPU wheel of torch 2.13.0 here: torch comes from pyproject's range"
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
-	$(BIN)/python -c "import torch, sys; sys.exit('torch is a CUDA build: ' + str(torch.version.cuda)) if torch.version.cuda else print('torch', torch.__version__, 'CPU build')"
+	$(BIN)/python -c "import torch; print('torch', torch.__version__, 'CUDA ' + torch.version.cuda + ' build (runs on a CPU too)' if torch.version.cuda else 'CPU build')"
 	touch $(STAMP)
 
 lint: $(STAMP)

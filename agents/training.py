@@ -17,9 +17,9 @@ Running the same command again resumes from the last checkpoint. A configuration
 project root) starts from that run's model and normalisation and continues its step count and
 wall time, so the training cost reported includes the run it started from.
 
-:func:`load_agent` returns an :class:`AgentPolicy`, an SB3-style ``predict`` on the raw
-environment's observations (it applies the time feature and the frozen normalisation itself), so
-the benchmark scores it exactly like the model-based policies.
+:func:`agents.policy.load_agent` returns an :class:`~agents.policy.AgentPolicy`, an SB3-style
+``predict`` on the raw environment's observations (it applies the time feature and the frozen
+normalisation itself), so the benchmark scores it exactly like the model-based policies.
 
 torch and stable-baselines3 are imported inside the functions: they take 3-4 s to import.
 """
@@ -39,13 +39,8 @@ import numpy as np
 import yaml
 
 import tether_env  # noqa: F401  (registers the environments)
-from agents.wrappers import (
-    AGENT_SIDE_WRAPPERS,
-    CenteredAction,
-    TimeFeature,
-    centered_action,
-    time_feature,
-)
+from agents.policy import AgentPolicy, load_agent
+from agents.wrappers import AGENT_SIDE_WRAPPERS, CenteredAction, TimeFeature
 
 __all__ = [
     "ALGORITHMS",
@@ -153,62 +148,6 @@ def _atomic_save(save, path: Path):
     # SB3 appends .zip to a model path that lacks it.
     written = temporary if temporary.exists() else temporary.with_name(temporary.name + ".zip")
     os.replace(written, path)
-
-
-class AgentPolicy:
-    """A trained SB3 model as a policy on the raw environment's observations.
-
-    Applies the time feature (when the agent was trained with it) from its own per-sub-env step
-    counters, then the frozen VecNormalize observation statistics, then ``model.predict``, then
-    the action centring (when trained with :class:`~agents.wrappers.CenteredAction`).
-    """
-
-    def __init__(
-        self,
-        model,
-        obs_mean=None,
-        obs_var=None,
-        clip_obs=10.0,
-        epsilon=1e-8,
-        time_feature_steps: int | None = None,
-        action_center: float | np.ndarray | None = None,
-    ):
-        self.model = model
-        self.action_center = None if action_center is None else np.asarray(action_center, float)
-        self.obs_mean, self.obs_var = obs_mean, obs_var
-        self.clip_obs, self.epsilon = clip_obs, epsilon
-        self.time_feature_steps = time_feature_steps
-        self._steps = np.zeros(0, dtype=np.int64)
-
-    def _features(self, rows, episode_start):
-        if len(self._steps) < len(rows):
-            self._steps = np.concatenate(
-                [self._steps, np.zeros(len(rows) - len(self._steps), np.int64)]
-            )
-        if episode_start is not None:
-            starts = np.broadcast_to(np.asarray(episode_start, bool), (len(rows),))
-            self._steps[: len(rows)][starts] = 0
-        if self.time_feature_steps is not None:
-            feature = time_feature(self._steps[: len(rows)], self.time_feature_steps)
-            rows = np.column_stack([rows, feature])
-        if self.obs_mean is not None:
-            rows = np.clip(
-                (rows - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
-                -self.clip_obs,
-                self.clip_obs,
-            )
-        return rows.astype(np.float32)
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        rows = obs[None, :] if single else obs
-        features = self._features(rows, episode_start)
-        actions, _ = self.model.predict(features, deterministic=deterministic)
-        if self.action_center is not None:
-            actions = centered_action(actions, self.action_center).astype(actions.dtype)
-        self._steps[: len(rows)] += 1
-        return (actions[0] if single else actions), state
 
 
 def _wrapper_attribute(env, wrapper_class, attribute):
@@ -421,35 +360,3 @@ def train(
         evaluate_and_checkpoint()
     venv.close()
     return out
-
-
-def load_agent(path: str | Path) -> AgentPolicy:
-    """Load a run directory written by :func:`train` as an :class:`AgentPolicy`."""
-    import pickle
-
-    import torch
-    from stable_baselines3 import PPO, SAC, TD3
-
-    torch.set_num_threads(1)
-    path = Path(path)
-    metadata = json.loads((path / "metadata.json").read_text())
-    model = {"ppo": PPO, "sac": SAC, "td3": TD3}[metadata["algo"]].load(
-        path / "model.zip", device="cpu"
-    )
-    mean = var = None
-    clip_obs, epsilon = 10.0, 1e-8
-    if (path / "vecnormalize.pkl").exists():
-        with open(path / "vecnormalize.pkl", "rb") as handle:
-            stats = pickle.load(handle)  # a VecNormalize pickled without its venv
-        if stats.norm_obs:
-            mean, var = stats.obs_rms.mean, stats.obs_rms.var
-        clip_obs, epsilon = stats.clip_obs, stats.epsilon
-    return AgentPolicy(
-        model,
-        mean,
-        var,
-        clip_obs,
-        epsilon,
-        metadata.get("time_feature_steps"),
-        metadata.get("action_center"),
-    )

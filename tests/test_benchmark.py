@@ -13,6 +13,7 @@ from scipy import stats
 from tiny_agents import train_tiny_ppo
 
 import agents.benchmark as bench
+from agents.benchmark.families.tether import SUCCESS_TOLERANCE
 from agents.training import EVAL_SEEDS
 from controllers.baselines import FeedbackLinearisedRetrieval
 
@@ -243,7 +244,7 @@ def test_baseline_retrieves_the_paper_task_with_the_law_it_states():
     episode = rollout(env, policy, seed=0)
     states = episode.info_array("state")
     assert episode.truncated and not episode.terminated
-    assert abs(states[-1, 2] - 0.05) < bench.SUCCESS_TOLERANCE
+    assert abs(states[-1, 2] - 0.05) < SUCCESS_TOLERANCE
     assert np.degrees(np.abs(states[:, 0]).max()) < 45.0
 
 

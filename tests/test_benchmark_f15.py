@@ -9,6 +9,7 @@ from script_loading import load_script
 from tiny_agents import train_tiny_ppo
 
 import agents.benchmark as bench
+from agents.benchmark.families.f15 import F15_METRICS
 from agents.training import EVAL_SEEDS
 from controllers.f15_metrics import FAULTS
 
@@ -116,14 +117,14 @@ def test_f15_summary_tables_and_plots(every_kind, tmp_path):
         assert entry["kind"] in bench.KINDS and entry["episodes"] == 4
         assert set(entry["scenarios"]) == set(FAULTS)
         assert set(entry["latency_ms"]) == {"median", "p95", "max"}
-        assert set(bench.F15_METRICS) <= set(entry) and entry["loss_of_control"] == 0.0
+        assert set(F15_METRICS) <= set(entry) and entry["loss_of_control"] == 0.0
         assert "oracle_gap" not in entry  # the F-15 family has no oracle
         assert ("cost_minus_rhc" in entry) == (name != "rhc")
     table = bench.markdown_table(bench.summarise(results))
     assert "recovery [s]" in table and "final dΛ" not in table
     bench.write_csv(bench.summary_rows(bench.summarise(results)), tmp_path / "summary.csv")
     header = (tmp_path / "summary.csv").read_text().splitlines()[0].split(",")
-    assert set(bench.F15_METRICS) <= set(header)
+    assert set(F15_METRICS) <= set(header)
     bench.plot_trajectories(results, tmp_path / "trajectories.png")
     assert (tmp_path / "trajectories.png").read_bytes()[:4] == b"\x89PNG"
 

@@ -1,0 +1,151 @@
+"""Reports of a summary: rows, CSV, markdown, JSON."""
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from agents.benchmark.registry import family_of
+from agents.benchmark.spec import EpisodeTask
+
+
+def summary_rows(summary: dict) -> list[dict]:
+    """One flat row per (env, scenario, policy) of :func:`summarise`'s output, the
+    environment's task metrics last."""
+    rows = []
+    for env_id, env in summary["envs"].items():
+        task_metrics = family_of(env_id).task_metrics
+        for name, entry in env["policies"].items():
+            for scenario, s in entry["scenarios"].items():
+                none = {"mean": math.nan, "ci95": [math.nan, math.nan]}
+                gap = s.get("oracle_gap", none)
+                vs_rhc = s.get("cost_minus_rhc", none)
+                rows.append(
+                    {
+                        "env_id": env_id,
+                        "scenario": scenario,
+                        "policy": name,
+                        "kind": s["kind"],
+                        "episodes": s["episodes"],
+                        "train_seeds": len(s["train_seeds"]),
+                        "cost": s["cost"]["mean"],
+                        "cost_lo": s["cost"]["ci95"][0],
+                        "cost_hi": s["cost"]["ci95"][1],
+                        "oracle_gap": gap["mean"],
+                        "oracle_gap_lo": gap["ci95"][0],
+                        "oracle_gap_hi": gap["ci95"][1],
+                        "cost_minus_rhc": vs_rhc["mean"],
+                        "cost_minus_rhc_lo": vs_rhc["ci95"][0],
+                        "cost_minus_rhc_hi": vs_rhc["ci95"][1],
+                        "beats_rhc_rate": s.get("beats_rhc_rate", math.nan),
+                        "success_rate": s["success_rate"],
+                        **s["violations"],
+                        "latency_ms_median": s["latency_ms"]["median"],
+                        "latency_ms_p95": s["latency_ms"]["p95"],
+                        "latency_ms_max": s["latency_ms"]["max"],
+                        "deadline_misses": s["deadline_misses"],
+                        "solver_failures": s["solver_failures"],
+                        "fallbacks": s["fallbacks"],
+                        **{key: s.get(key, math.nan) for key in task_metrics},
+                    }
+                )
+    return rows
+
+
+def write_csv(rows: Sequence[dict], path: str | Path, columns: Sequence[str] | None = None):
+    """Write dict rows as CSV (columns: ``columns`` or every row's keys in order of first
+    appearance: environments have different task metrics; a missing value is empty)."""
+    columns = list(columns or dict.fromkeys(key for row in rows for key in row))
+    with open(path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, columns, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _fmt(value: float, digits: int = 3) -> str:
+    return "–" if not math.isfinite(value) else f"{value:.{digits}g}"
+
+
+def markdown_table(summary: dict) -> str:
+    """A Markdown table per environment: one row per scenario and policy."""
+    lines = []
+    for env_id in summary["envs"]:
+        task_metrics = family_of(env_id).task_metrics
+        rows = [r for r in summary_rows(summary) if r["env_id"] == env_id]
+        has_gap = any(math.isfinite(r["oracle_gap"]) for r in rows)
+        lines += [f"### {env_id}", ""]
+        header = ["scenario", "policy", "episodes", "cost [95 % CI]"]
+        header += ["gap to oracle [95 % CI]"] if has_gap else []
+        header += [
+            "cost − rhc [95 % CI] (beats rhc)",
+            "success",
+            "terminated / slack / neg. / clipped",
+            *task_metrics.values(),
+            "latency ms med / p95 / max",
+            "deadline misses",
+            "failures / fallbacks",
+        ]
+        lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        for r in rows:
+            seeds = f" × {r['train_seeds']} train seeds" if r["train_seeds"] else ""
+            cells = [
+                r["scenario"],
+                r["policy"],
+                f"{r['episodes']}{seeds}",
+                f"{_fmt(r['cost'], 4)} [{_fmt(r['cost_lo'], 4)}, {_fmt(r['cost_hi'], 4)}]",
+            ]
+            if has_gap:
+                cells.append(
+                    f"{_fmt(r['oracle_gap'])} [{_fmt(r['oracle_gap_lo'])}, "
+                    f"{_fmt(r['oracle_gap_hi'])}]"
+                )
+            cells += [
+                "–"
+                if not math.isfinite(r["cost_minus_rhc"])
+                else f"{_fmt(r['cost_minus_rhc'])} [{_fmt(r['cost_minus_rhc_lo'])}, "
+                f"{_fmt(r['cost_minus_rhc_hi'])}] ({r['beats_rhc_rate']:.0%})",
+                f"{r['success_rate']:.0%}",
+                f"{r['terminations']} / {r['slack_steps']} / {r['negative_tension_requests']}"
+                f" / {r['clipped_actions']}",
+                *(_fmt(r[key]) for key in task_metrics),
+                f"{_fmt(r['latency_ms_median'])} / {_fmt(r['latency_ms_p95'])} / "
+                f"{_fmt(r['latency_ms_max'])}",
+                str(r["deadline_misses"]),
+                f"{r['solver_failures']} / {r['fallbacks']}",
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+        for name, entry in summary["envs"][env_id]["policies"].items():
+            # "<algo>+filter" is an "rl" policy behind the filter: the same training.
+            if "training" in entry and not name.endswith("+filter"):
+                steps, wall = entry["training"]["timesteps"], entry["training"]["wall_s"]
+                lines.append(
+                    f"- {name} training cost: {len(steps)} seeds, {np.mean(steps):,.0f} "
+                    f"environment steps and {np.mean(wall) / 60:.1f} min wall time per seed"
+                )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def to_json(summary: dict) -> str:
+    """JSON text with NaN written as null (strict JSON)."""
+
+    def clean(value):
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items()}
+        if isinstance(value, list | tuple):
+            return [clean(v) for v in value]
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        return value
+
+    return json.dumps(clean(summary), indent=2)
+
+
+def task_as_dict(task: EpisodeTask) -> dict:
+    """A task as JSON-ready data (for logs and reruns)."""
+    return asdict(task)

@@ -1,0 +1,225 @@
+"""One benchmark episode: the policy of a spec, the environment of a task, the record of metrics."""
+
+import json
+import math
+import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.benchmark.registry import family_of, scenarios
+from agents.benchmark.spec import TIMING_FIELDS, EpisodeTask, PolicySpec, Scenario
+from agents.policy import PRETRAINED_DIR
+from agents.training import ALGORITHMS, EVAL_SEEDS
+from controllers.evaluation import TimedPolicy, rollout
+
+
+def filter_available() -> bool:
+    """Whether the filter-in-the-loop kinds can run (controllers.in_the_loop and the tether
+    filter model, controllers.tether_estimation, import)."""
+    try:
+        from controllers.in_the_loop import FilterInTheLoop  # noqa: F401
+        from controllers.tether_estimation import tether_filter_factory  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def build_policy(spec: PolicySpec, env) -> Any:
+    """The policy of ``spec`` for ``env`` (for the kinds behind the filter ``env`` is the
+    measured environment and the wrapped policy sees the filter's estimates)."""
+    family = family_of(env.spec.id)
+    base_kind = spec.kind.removesuffix("+filter")
+    if base_kind == "rl":
+        from agents.policy import load_agent
+
+        policy = load_agent(spec.path)
+    elif base_kind in family.builders:
+        policy = family.builders[base_kind](env, **spec.options)
+    else:
+        raise ValueError(f"{env.spec.id} has no {spec.kind!r} policy")
+    if spec.kind in family.filter_kinds:
+        from controllers.in_the_loop import FilterInTheLoop
+
+        if family.make_filter is None:
+            raise ValueError(f"{env.spec.id} has no filter for {spec.kind!r}")
+        policy = FilterInTheLoop(policy, family.make_filter(env))
+    return policy
+
+
+def _solver_counts(policy) -> tuple[int, int]:
+    """(solver failures, fallbacks) of a policy and of the filter in front of it."""
+    failures = fallbacks = 0
+    if hasattr(policy, "logs"):  # the receding-horizon controller
+        failures += sum(log.failures for log in policy.logs)
+        fallbacks += sum(log.fallbacks for log in policy.logs)
+    if hasattr(policy, "make_filter"):  # FilterInTheLoop: repairs and restarts of its filters
+        fallbacks += policy.stats.fallbacks
+        inner_failures, inner_fallbacks = _solver_counts(policy.policy)
+        failures += inner_failures
+        fallbacks += inner_fallbacks
+    return failures, fallbacks
+
+
+def make_env(task: EpisodeTask) -> gym.Env:
+    """The environment of ``task`` (the measured one for the kinds behind the filter)."""
+    family = family_of(task.env_id)
+    kwargs = {**task.scenario.env_kwargs, **task.env_kwargs}
+    return family.make_env(task.env_id, kwargs, task.policy.kind in family.filter_kinds)
+
+
+def run_episode(task: EpisodeTask) -> dict:
+    """Play one benchmark episode.
+
+    Returns
+    -------
+    dict
+        ``"record"``: the flat metrics (identification, ``cost`` = -return, ``success``, the
+        violation counts ``slack_steps``, ``negative_tension_requests``, ``clipped_actions``,
+        ``terminated`` and ``termination_reason``, the family's task metrics, the latency of
+        ``predict`` per decision ``latency_ms_median`` / ``_p95`` / ``_max``,
+        ``deadline_misses`` (latency > the control period in wall seconds), ``solver_failures``,
+        ``fallbacks``, ``train_timesteps`` and ``train_wall_s`` (an RL run's training cost
+        from its metadata.json; 0 otherwise), ``oracle_cost`` (NaN unless computed, or if the
+        oracle failed: ``oracle_failed``) and ``wall_s``);
+        ``"latency_ms"``: every decision's latency; ``"trajectory"`` (if asked): the family's
+        (tether: times, states and applied tensions; F-15: times, states and commands).
+    """
+    family = family_of(task.env_id)
+    started = time.perf_counter()
+    env = make_env(task)
+    policy = TimedPolicy(build_policy(task.policy, env))
+    episode = rollout(env, policy, seed=task.seed)
+    latency_ms = 1e3 * np.asarray(policy.latency)
+    failures, fallbacks = _solver_counts(policy.policy)
+    last = episode.infos[-1]
+    steps = episode.infos[1:]
+    record = {
+        "env_id": task.env_id,
+        "scenario": task.scenario.name,
+        "policy": task.policy.name,
+        "kind": task.policy.kind,
+        "algo": task.policy.algo,
+        "train_seed": task.policy.train_seed,
+        "seed": task.seed,
+        "steps": len(episode.rewards),
+        "cost": -episode.episode_return,
+        "terminated": bool(episode.terminated),
+        # The tether reports "termination_reason" (None), the F-15 "termination" ("").
+        "termination_reason": last.get("termination_reason", last.get("termination")) or None,
+        "slack_steps": int(sum(bool(i.get("slack", False)) for i in steps)),
+        "negative_tension_requests": int(
+            sum(bool(i.get("negative_tension_requested", False)) for i in steps)
+        ),
+        "clipped_actions": int(sum(bool(i.get("action_clipped", False)) for i in steps)),
+        **family.episode_metrics(env, episode),
+        "latency_ms_median": float(np.median(latency_ms)),
+        "latency_ms_p95": float(np.percentile(latency_ms, 95)),
+        "latency_ms_max": float(latency_ms.max()),
+        "deadline_misses": int(np.sum(latency_ms > 1e3 * family.control_period_s(env))),
+        "solver_failures": failures,
+        "fallbacks": fallbacks,
+        "oracle_cost": math.nan,
+        "oracle_failed": False,
+    }
+    if task.policy.path is not None:
+        metadata = json.loads((Path(task.policy.path) / "metadata.json").read_text())
+        record["train_timesteps"] = int(metadata["timesteps"])
+        record["train_wall_s"] = float(metadata["wall_s"])
+    else:
+        record["train_timesteps"], record["train_wall_s"] = 0, 0.0
+    if task.oracle and family.oracle is not None:
+        record["oracle_cost"], solved = family.oracle(env, episode)
+        record["oracle_failed"] = not solved
+    record["wall_s"] = time.perf_counter() - started
+    result = {"record": record, "latency_ms": latency_ms}
+    if task.keep_trajectory:
+        result["trajectory"] = family.trajectory(episode)
+    env.close()
+    return result
+
+
+def deterministic_part(record: dict) -> dict:
+    """``record`` without its wall-clock fields (what must agree between runs and backends)."""
+    return {key: value for key, value in record.items() if key not in TIMING_FIELDS}
+
+
+def discover_agents(
+    env_id: str, root: str | Path = PRETRAINED_DIR, algos: Sequence[str] = ALGORITHMS
+) -> list[PolicySpec]:
+    """RL runs shipped as ``root/<algo>/<env id with / as _>/seed<k>/`` (with a model.zip):
+    kind ``"rl"``, named by the algorithm; and runs trained on the filter's estimates
+    (``train.py --filter``) under ``root/filter/<algo>/...``: kind ``"rl+filter"``, named
+    ``"<algo> on estimates"`` (behind ``FilterInTheLoop`` they see what they were trained on)."""
+    specs = []
+    for variant, kind, suffix in (("", "rl", ""), ("filter", "rl+filter", " on estimates")):
+        for algo in algos:
+            env_dir = Path(root) / variant / algo / env_id.replace("/", "_")
+            runs = sorted(env_dir.glob("seed*/model.zip"), key=lambda p: int(p.parent.name[4:]))
+            for model in runs:
+                seed = int(model.parent.name[4:])
+                specs.append(
+                    PolicySpec(
+                        algo + suffix, kind, algo=algo, path=str(model.parent), train_seed=seed
+                    )
+                )
+    return specs
+
+
+def with_filter(spec: PolicySpec) -> PolicySpec:
+    """The ``+filter`` variant of an ``"rhc"`` or ``"rl"`` spec."""
+    if spec.kind not in ("rhc", "rl"):
+        raise ValueError(f"no filter variant of kind {spec.kind!r}")
+    return PolicySpec(
+        f"{spec.name}+filter",
+        f"{spec.kind}+filter",
+        spec.algo,
+        spec.path,
+        spec.train_seed,
+        dict(spec.options),
+    )
+
+
+def episode_tasks(
+    env_ids: Iterable[str],
+    scenario_names: Iterable[str | Scenario],
+    policies: dict[str, list[PolicySpec]],
+    seeds: Sequence[int] = EVAL_SEEDS,
+    *,
+    env_kwargs: dict | None = None,
+    oracle: bool = True,
+) -> list[EpisodeTask]:
+    """Every (env, scenario, policy, seed) task, the same seeds for every policy (common
+    random numbers). ``scenario_names`` are names of :func:`scenarios` or :class:`Scenario`
+    objects (e.g. a short :func:`f15_scenario`). ``policies[env_id]`` lists that environment's
+    specs. The first seed of every (env, scenario, policy) keeps its trajectory (for the
+    overlay plot); the ``"rhc"`` episodes also solve the oracle where the family has one."""
+    tasks = []
+    scenario_names = list(scenario_names)
+    for env_id in env_ids:
+        available = scenarios(env_id)
+        for name in scenario_names:
+            if isinstance(name, Scenario):
+                scenario = name
+            elif name in available:
+                scenario = available[name]
+            else:
+                raise ValueError(f"{env_id} has no scenario {name!r}; known: {sorted(available)}")
+            run_seeds = list(seeds)[:1] if scenario.deterministic else list(seeds)
+            for spec in policies[env_id]:
+                for i, seed in enumerate(run_seeds):
+                    tasks.append(
+                        EpisodeTask(
+                            env_id,
+                            scenario,
+                            spec,
+                            int(seed),
+                            dict(env_kwargs or {}),
+                            keep_trajectory=i == 0,
+                            oracle=oracle and spec.kind == "rhc",
+                        )
+                    )
+    return tasks

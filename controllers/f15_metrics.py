@@ -18,23 +18,12 @@ from controllers.evaluation import Episode
 from tether_env.physics.f15 import euler_from_quaternion
 
 __all__ = [
-    "EPISODE_TIME_S",
-    "FAULTS",
-    "ONSET_S",
     "RECOVERY_BAND",
     "episode_metrics",
     "fault_onset",
 ]
 
 _DEG = np.pi / 180.0
-FAULTS = {
-    "locked": {"kind": "locked", "target": "stabilator_left"},
-    "hard_over": {"kind": "hard_over", "target": "stabilator_left", "value": 5.0 * _DEG},
-}
-"""The left stabilator freezes where it is (the environment's default fault) or runs to +5°."""
-ONSET_S = (8.0, 12.0)
-"""Range of the fault's onset (s), drawn uniformly per episode."""
-EPISODE_TIME_S = 30.0
 RECOVERY_BAND = (2.0 * _DEG, 1.0 * _DEG, 50.0)
 """Recovered: |roll error| < 2°, |pitch error| < 1° and |altitude error| < 50 ft."""
 

@@ -26,9 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from controllers.evaluation import TimedPolicy
-from controllers.f15_metrics import EPISODE_TIME_S, FAULTS, ONSET_S, episode_metrics, fault_onset
+from controllers.f15_metrics import episode_metrics, fault_onset
 from controllers.threads import pin_single_thread
 from tether_env.physics.f15 import euler_from_quaternion
+from tether_env.scenarios import F15_EPISODE_TIME_S as EPISODE_TIME_S
+from tether_env.scenarios import F15_FAULTS as FAULTS
+from tether_env.scenarios import F15_ONSET_S as ONSET_S
 
 DEADLINE_S = 0.02
 CONTROLLERS = ("lqr", "adaptive_rhc", "oracle_rhc")

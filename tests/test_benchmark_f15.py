@@ -11,7 +11,7 @@ from tiny_agents import train_tiny_ppo
 import agents.benchmark as bench
 from agents.benchmark.families.f15 import F15_METRICS
 from agents.training import EVAL_SEEDS
-from controllers.f15_metrics import FAULTS
+from tether_env.scenarios import F15_FAULTS as FAULTS
 
 F15 = bench.F15_ID
 EPISODE_S, ONSET_S = 2.0, 1.0  # 100 decisions, the fault from the 51st on

@@ -37,9 +37,7 @@ families), :mod:`~agents.benchmark.families` (the tether and F-15 families),
 Everything public is importable from ``agents.benchmark``.
 """
 
-# isort: off  (the families register themselves before anything asks for them)
-from agents.benchmark.families.f15 import F15_ID, f15_scenario
-from agents.benchmark.families.tether import FLEXIBLE_ID, RIGID_ID
+import agents.benchmark.families  # noqa: F401  (registers the tether and F-15 families)
 from agents.benchmark.parallel import (
     RAY_INSTALL_HINT,
     TrainingJob,
@@ -74,10 +72,10 @@ from agents.benchmark.spec import (
     TIMING_FIELDS,
     EpisodeTask,
     PolicySpec,
-    Scenario,
 )
 from agents.benchmark.stats import BOOTSTRAP_SEED, N_BOOTSTRAP, interquartile_mean, summarise
 from agents.policy import PRETRAINED_DIR
+from tether_env.scenarios import F15_ID, FLEXIBLE_ID, RIGID_ID, Scenario, f15_scenario
 
 __all__ = [
     "BOOTSTRAP_SEED",

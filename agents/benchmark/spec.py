@@ -1,6 +1,11 @@
-"""The benchmark's plain data: policy specifications, scenarios, episode tasks."""
+"""The benchmark's plain data: policy specifications and episode tasks.
+
+Scenarios are those of :mod:`tether_env.scenarios`.
+"""
 
 from dataclasses import dataclass, field
+
+from tether_env.scenarios import Scenario
 
 KINDS = ("rhc", "rhc+filter", "baseline", "rl", "rl+filter")
 RL_KINDS = ("rl", "rl+filter")
@@ -49,19 +54,6 @@ class PolicySpec:
             raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
         if self.kind in RL_KINDS and self.path is None:
             raise ValueError(f"an {self.kind!r} policy needs the path of its run directory")
-
-
-@dataclass
-class Scenario:
-    """Environment keyword arguments of one benchmark scenario.
-
-    ``deterministic`` marks scenarios in which every evaluation seed gives the same episode (no
-    random start, no noise, deterministic policies): the runner plays only the first seed.
-    """
-
-    name: str
-    env_kwargs: dict = field(default_factory=dict)
-    deterministic: bool = False
 
 
 @dataclass

@@ -1,17 +1,17 @@
 """The F-15 with a stabilator fault as a benchmark family."""
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
 
 from agents.benchmark.registry import EnvFamily, register_env_family
-from agents.benchmark.spec import FILTER_KINDS, Scenario
+from agents.benchmark.spec import FILTER_KINDS
 from controllers.evaluation import Episode
-from controllers.f15_metrics import EPISODE_TIME_S, FAULTS, ONSET_S, episode_metrics, fault_onset
+from controllers.f15_metrics import episode_metrics, fault_onset
+from tether_env.scenarios import F15_FAULTS, F15_ID, Scenario, scenario
 
-F15_ID = "tether_env/F15Fault-v0"
 F15_METRICS = {
     "loss_of_control": "loss of control",
     "recovery_s": "recovery [s]",
@@ -21,24 +21,9 @@ F15_METRICS = {
 }
 
 
-def f15_scenario(
-    fault: str,
-    episode_time: float = EPISODE_TIME_S,
-    onset: float | Sequence[float] = ONSET_S,
-) -> Scenario:
-    """The left stabilator ``fault`` (a key of :data:`controllers.f15_metrics.FAULTS`) at an
-    onset drawn uniformly in ``onset`` s, full sensors, ``episode_time`` s (the defaults:
-    those of ``scripts/f15_control.py``; shorter ones for tests)."""
-    onset = [float(onset)] * 2 if np.isscalar(onset) else [float(v) for v in onset]
-    faults = [{**FAULTS[fault], "onset": onset}]
-    return Scenario(
-        fault, {"faults": faults, "episode_time": float(episode_time), "sensors": "full"}
-    )
-
-
 def _f15_scenarios(env_id: str) -> dict[str, Scenario]:
-    """``"locked"`` and ``"hard_over"`` of ``scripts/f15_control.py``."""
-    return {name: f15_scenario(name) for name in FAULTS}
+    """The control scenarios ``"locked"`` and ``"hard_over"`` (:mod:`tether_env.scenarios`)."""
+    return {name: scenario(env_id, name) for name in F15_FAULTS}
 
 
 def _f15_env(env_id: str, env_kwargs: dict, filtered: bool) -> gym.Env:

@@ -7,23 +7,8 @@ import gymnasium as gym
 import numpy as np
 
 from agents.benchmark.registry import EnvFamily, register_env_family
-from agents.benchmark.spec import Scenario
-from agents.training import load_config
 from controllers.evaluation import Episode
-
-RIGID_ID = "tether_env/RigidTetherRetrieval-v0"
-FLEXIBLE_ID = "tether_env/FlexibleTetherRetrieval-v0"
-
-
-def _tether_scenarios(env_id: str) -> dict[str, Scenario]:
-    """``"nominal"``: the paper's start (0, 0, 1, 0), no randomness; ``"perturbed"``: the RL
-    training distribution of start states (``initial_state_std`` of agents/configs/ppo.yml)."""
-    std = load_config("ppo", env_id).env_kwargs["initial_state_std"]
-    return {
-        "nominal": Scenario("nominal", {}, deterministic=True),
-        "perturbed": Scenario("perturbed", {"initial_state_std": list(std)}),
-    }
-
+from tether_env.scenarios import FLEXIBLE_ID, RIGID_ID, scenarios
 
 SUCCESS_TOLERANCE = 0.01
 """Success on the tether: the episode runs to its end (not terminated) and the final Lambda is
@@ -127,7 +112,7 @@ for _env_id, _oracle in ((RIGID_ID, _tether_oracle), (FLEXIBLE_ID, None)):
     register_env_family(
         _env_id,
         EnvFamily(
-            scenarios=_tether_scenarios,
+            scenarios=scenarios,
             make_env=_tether_env,
             builders=_TETHER_BUILDERS,
             make_filter=_tether_filter,

@@ -41,6 +41,7 @@ import yaml
 import tether_env  # noqa: F401  (registers the environments)
 from agents.policy import AgentPolicy, load_agent
 from agents.wrappers import AGENT_SIDE_WRAPPERS, CenteredAction, TimeFeature
+from tether_env.scenarios import scenario
 
 __all__ = [
     "ALGORITHMS",
@@ -58,18 +59,29 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = PROJECT_ROOT / "agents" / "configs"
 #: Published evaluation seeds, disjoint from the training seeds (0, 1, 2, ...).
 EVAL_SEEDS = tuple(range(10_000, 10_020))
-_ENV_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "wrappers", "normalize", "init_from")
+_ENV_KEYS = (
+    "n_timesteps",
+    "n_envs",
+    "policy",
+    "scenario",
+    "env_kwargs",
+    "wrappers",
+    "normalize",
+    "init_from",
+)
 
 
 @dataclass
 class AgentConfig:
-    """One entry of a hyperparameter file."""
+    """One entry of a hyperparameter file. ``env_kwargs`` are complete: those of the named
+    ``scenario`` (:mod:`tether_env.scenarios`) updated by the entry's own."""
 
     algo: str
     env_id: str
     n_timesteps: int
     n_envs: int = 1
     policy: str = "MlpPolicy"
+    scenario: str | None = None
     env_kwargs: dict = field(default_factory=dict)
     wrappers: list = field(default_factory=list)
     normalize: dict | bool = False
@@ -90,6 +102,9 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Agent
     env_part = {key: entry.pop(key) for key in _ENV_KEYS if key in entry}
     if "n_timesteps" not in env_part:
         raise ValueError(f"{path}: entry {env_id!r} needs n_timesteps")
+    if "scenario" in env_part:
+        named = scenario(env_id, env_part["scenario"]).env_kwargs
+        env_part["env_kwargs"] = {**named, **env_part.get("env_kwargs", {})}
     return AgentConfig(algo=algo, env_id=env_id, hyperparameters=entry, **env_part)
 
 

@@ -39,9 +39,7 @@ def test_every_algorithm_has_a_config_for_the_f15_on_the_estimate_layout(algo):
     env = make_env(F15, config.env_kwargs, config.wrappers)
     # 16 flight states + k, b of both stabilator halves (the filter's layout) + time feature.
     assert env.observation_space.shape == (21,)
-    assert environment_wrappers(config.wrappers) == [
-        "controllers.f15_control.PrivilegedObservation"
-    ]
+    assert environment_wrappers(config.wrappers) == ["controllers.f15.PrivilegedObservation"]
 
 
 def test_filter_configs_train_on_estimates_of_the_measurement_envs():

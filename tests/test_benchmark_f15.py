@@ -30,7 +30,7 @@ def agents_root(tmp_path_factory):
         F15,
         "  n_envs: 1\n  n_steps: 128\n  batch_size: 64\n  n_epochs: 1\n"
         f"  env_kwargs: {json.dumps(SHORT['hard_over'].env_kwargs)}\n  wrappers:\n"
-        "    - controllers.f15_control.PrivilegedObservation\n"
+        "    - controllers.f15.PrivilegedObservation\n"
         "    - agents.wrappers.TimeFeature: {max_steps: 100}\n"
         "  normalize: {norm_obs: true, norm_reward: false}\n",
         timesteps=256,

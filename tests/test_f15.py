@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from controllers.f15 import linearise
 from tether_env.physics.atmosphere import EARTH_RADIUS_FT, calibrated_to_true_airspeed, isa
 from tether_env.physics.f15 import (
     NOMINAL_PARAMETERS,
@@ -132,8 +133,8 @@ def test_jacobians_agree_with_finite_differences(plant, trim):
     x[4] = 3.0
     x[10:13] = [0.01, -0.02, 0.015]
     u = trim.u + np.array([0.002, -0.001, 0.01, 0.005, 0.0])
-    a_complex, b_complex = plant.linearise(x, u, method="complex")
-    a_central, b_central = plant.linearise(x, u, method="central")
+    a_complex, b_complex = linearise(plant, x, u, method="complex")
+    a_central, b_central = linearise(plant, x, u, method="central")
     np.testing.assert_allclose(a_complex, a_central, rtol=2e-5, atol=1e-7)
     np.testing.assert_allclose(b_complex, b_central, rtol=2e-5, atol=1e-7)
 
@@ -188,7 +189,7 @@ def test_clq_sign_option_changes_only_clq():
 
 
 def test_modes_of_the_linearisation_are_classical(plant, trim):
-    a, _ = plant.linearise(trim.x, trim.u)
+    a, _ = linearise(plant, trim.x, trim.u)
     modes = flight_modes(a, 780.0)
     assert 1.0 < modes.short_period[0] < 6.0 and modes.short_period[1] > 0.3
     assert modes.phugoid[0] < 0.2
@@ -199,8 +200,8 @@ def test_modes_of_the_linearisation_are_classical(plant, trim):
 def test_mismatch_knob_changes_the_prior(trim):
     prior = F15Plant(F15Params(coefficient_scale={"aero/coefficient/Cmalpha": 0.8}))
     truth = F15Plant()
-    a_prior, _ = prior.linearise(trim.x, trim.u)
-    a_truth, _ = truth.linearise(trim.x, trim.u)
+    a_prior, _ = linearise(prior, trim.x, trim.u)
+    a_truth, _ = linearise(truth, trim.x, trim.u)
     assert (
         flight_modes(a_prior, 780.0).short_period[0] < flight_modes(a_truth, 780.0).short_period[0]
     )

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from script_loading import load_script
 
-from controllers.f15_control import (
+from controllers.f15 import (
     REDUCED,
     FaultAdaptiveRHC,
     LinearF15Model,

@@ -211,7 +211,7 @@ def test_sensor_faults_act_on_the_observation():
 
 def test_metrics_take_the_crash_cost_out_of_the_last_step():
     from controllers.evaluation import rollout
-    from controllers.f15_metrics import episode_metrics
+    from controllers.f15 import episode_metrics
 
     class FullAileron:
         def predict(self, observation, state=None, episode_start=None, deterministic=True):

@@ -7,7 +7,7 @@ import pytest
 import scipy.stats
 from script_loading import load_script
 
-from controllers.f15_estimation import (
+from controllers.f15 import (
     N_AUGMENTED,
     N_FILTER_STATE,
     ExcitationSAS,

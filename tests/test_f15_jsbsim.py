@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from script_loading import load_script
 
+from controllers.f15 import linearise
 from tether_env.envs.f15_fault import F15FaultEnv
 from tether_env.envs.f15_jsbsim import (
     ADAMS_BASHFORTH_3,
@@ -109,7 +110,7 @@ def trim(plant):
 
 @pytest.fixture(scope="module")
 def modes(plant, trim):
-    a, _ = plant.linearise(trim.x, trim.u)
+    a, _ = linearise(plant, trim.x, trim.u)
     return flight_modes(a, float(np.linalg.norm(trim.x[3:6])))
 
 
@@ -180,9 +181,9 @@ def test_identification_recovers_our_own_linearisation(plant, trim, modes, later
 def test_clq_sign_choice_moves_the_short_period_by_a_few_percent(trim):
     replica = F15Plant(F15Params(clq_sign="jsbsim"))
     replica_trim = replica.trim(ALTITUDE_FT, calibrated_airspeed_kt=CAS_KT)
-    a, _ = replica.linearise(replica_trim.x, replica_trim.u)
+    a, _ = linearise(replica, replica_trim.x, replica_trim.u)
     replica_modes = flight_modes(a, float(np.linalg.norm(trim.x[3:6])))
-    physical_a, _ = F15Plant().linearise(trim.x, trim.u)
+    physical_a, _ = linearise(F15Plant(), trim.x, trim.u)
     physical_modes = flight_modes(physical_a, float(np.linalg.norm(trim.x[3:6])))
     # Positive CLq adds lift with pitch rate: a slightly lower, still well damped short period.
     assert physical_modes.short_period[0] < replica_modes.short_period[0]

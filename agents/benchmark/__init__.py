@@ -25,7 +25,7 @@ the square-root UKF on the measured environment), ``"baseline"`` (a stabilising 
 ``"rl"`` (an SB3 agent loaded with :func:`agents.policy.load_agent`) and ``"rl+filter"`` (the
 agent behind the filter on the measured environment). On the tether the full state is the
 environment's observation and the measured environment is ``observation="measurement"``; on the
-F-15 the full state is the true state and fault (:class:`~controllers.f15_control.
+F-15 the full state is the true state and fault (:class:`~controllers.f15.
 PrivilegedObservation`, the layout of the filter's estimate), the measured environment is the
 sensor one, and the baseline, the fault-unaware LQR, also runs behind the filter.
 

@@ -1,5 +1,5 @@
-# PPO hyperparameters keyed by environment id (rl-zoo layout). `env_kwargs` configure the
-# training environment, `wrappers` are applied in order, `normalize` is VecNormalize's keyword
+# PPO hyperparameters keyed by environment id (rl-zoo layout). `scenario` names the training
+# environment's scenario (tether_env.scenarios), `env_kwargs` add to it, `wrappers` are applied in order, `normalize` is VecNormalize's keyword
 # arguments (false to disable). Everything else goes to stable_baselines3.PPO.
 tether_env/RigidTetherRetrieval-v0:
   # Measured on this task: reward normalisation (norm_reward) stalls learning at the tumbling
@@ -8,8 +8,7 @@ tether_env/RigidTetherRetrieval-v0:
   n_timesteps: 1000000
   n_envs: 8
   policy: MlpPolicy
-  env_kwargs:
-    initial_state_std: [0.1, 0.05, 0.05, 0.02]
+  scenario: perturbed
   wrappers:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
@@ -28,8 +27,7 @@ tether_env/FlexibleTetherRetrieval-v0:
   n_timesteps: 500000
   n_envs: 4
   policy: MlpPolicy
-  env_kwargs:
-    initial_state_std: [0.1, 0.05, 0.05, 0.02]
+  scenario: perturbed
   wrappers:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
@@ -51,12 +49,11 @@ tether_env/F15Fault-v0:
   n_timesteps: 100000
   n_envs: 4
   policy: MlpPolicy
+  scenario: hard_over
   env_kwargs:
     observation: state
-    episode_time: 30.0
-    faults: [{kind: hard_over, target: stabilator_left, value: 0.0872664626, onset: [8.0, 12.0]}]
   wrappers:
-    - controllers.f15_control.PrivilegedObservation
+    - controllers.f15.PrivilegedObservation
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: trim}
   normalize: {norm_obs: true, norm_reward: false}

@@ -7,8 +7,7 @@ tether_env/RigidTetherRetrieval-v0:
   n_timesteps: 200000
   n_envs: 4
   policy: MlpPolicy
-  env_kwargs:
-    initial_state_std: [0.1, 0.05, 0.05, 0.02]
+  scenario: perturbed
   wrappers:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
@@ -25,8 +24,7 @@ tether_env/FlexibleTetherRetrieval-v0:
   n_timesteps: 100000
   n_envs: 4
   policy: MlpPolicy
-  env_kwargs:
-    initial_state_std: [0.1, 0.05, 0.05, 0.02]
+  scenario: perturbed
   wrappers:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
@@ -47,12 +45,11 @@ tether_env/F15Fault-v0:
   n_timesteps: 50000
   n_envs: 4
   policy: MlpPolicy
+  scenario: hard_over
   env_kwargs:
     observation: state
-    episode_time: 30.0
-    faults: [{kind: hard_over, target: stabilator_left, value: 0.0872664626, onset: [8.0, 12.0]}]
   wrappers:
-    - controllers.f15_control.PrivilegedObservation
+    - controllers.f15.PrivilegedObservation
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: trim}
   normalize: {norm_obs: true, norm_reward: false}

@@ -188,6 +188,17 @@ def measurement_truth(fdm) -> np.ndarray:
     )  # fmt: skip
 
 
+def _roll_acceleration_per_deflection(plant: F15Plant, trim) -> np.ndarray:
+    """d(roll acceleration)/d(deflection) of the left and right stabilator and the aileron at
+    trim (complex step: exact to rounding, the model being analytic there)."""
+    step = 1e-30
+    surfaces = [15, 16, 17]  # state indices of the left, right stabilator and aileron positions
+    x = np.tile(trim.x.astype(complex), (len(surfaces), 1))
+    x[np.arange(len(surfaces)), surfaces] += 1j * step
+    u = np.tile(trim.u, (len(surfaces), 1))
+    return plant.f(x, u).imag[:, 10] / step
+
+
 class JSBSimF15:
     """JSBSim's f15 flown as a truth plant in :class:`F15Plant`'s layout, faults included.
 
@@ -215,8 +226,8 @@ class JSBSimF15:
         self, plant: F15Plant, trim, dt: float = _PHYSICS_DT, integrator=ADAMS_BASHFORTH_3
     ):
         self.plant, self.dt, self.integrator = plant, float(dt), integrator
-        a, _ = plant.linearise(trim.x, trim.u)
-        self.equivalent_aileron = float((a[10, 15] - a[10, 16]) / (2.0 * a[10, 17]))
+        left, right, aileron = _roll_acceleration_per_deflection(plant, trim)
+        self.equivalent_aileron = float((left - right) / (2.0 * aileron))
         self.fdm = None
         self._differential = 0.0
 

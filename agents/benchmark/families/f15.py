@@ -9,7 +9,7 @@ import numpy as np
 from agents.benchmark.registry import EnvFamily, register_env_family
 from agents.benchmark.spec import FILTER_KINDS
 from controllers.evaluation import Episode
-from controllers.f15_metrics import episode_metrics, fault_onset
+from controllers.f15 import episode_metrics, fault_onset
 from tether_env.scenarios import F15_FAULTS, F15_ID, Scenario, scenario
 
 F15_METRICS = {
@@ -29,14 +29,14 @@ def _f15_scenarios(env_id: str) -> dict[str, Scenario]:
 def _f15_env(env_id: str, env_kwargs: dict, filtered: bool) -> gym.Env:
     """The sensor environment behind the filter, else the true state and fault in the
     filter's 20-component layout (what the controllers and the RL agents act on)."""
-    from controllers.f15_control import PrivilegedObservation
+    from controllers.f15 import PrivilegedObservation
 
     env = gym.make(env_id, **env_kwargs)
     return env if filtered else PrivilegedObservation(env)
 
 
 def _f15_metrics(env, episode: Episode) -> dict:
-    """:func:`controllers.f15_metrics.episode_metrics` as a record (NaN for a missing figure);
+    """:func:`controllers.f15.episode_metrics` as a record (NaN for a missing figure);
     success: no loss of control and recovered by the end."""
     onset = fault_onset(episode)
     figures = episode_metrics(episode, env, onset)
@@ -72,15 +72,15 @@ def _f15_overlay(trajectory: dict) -> tuple[str, dict]:
 
 
 def _f15_filter(env) -> Callable:
-    """The square-root UKF of the environment's sensors (:func:`controllers.f15_control.
+    """The square-root UKF of the environment's sensors (:func:`controllers.f15.
     srukf_factory`), the action as its input."""
-    from controllers.f15_control import srukf_factory
+    from controllers.f15 import srukf_factory
 
     return srukf_factory(env)
 
 
 def _f15_model(env):
-    from controllers.f15_control import LinearF15Model
+    from controllers.f15 import LinearF15Model
 
     return LinearF15Model(env.unwrapped.plant, env.unwrapped.trim)
 
@@ -88,14 +88,14 @@ def _f15_model(env):
 def _rhc_for_f15(env, **options):
     """``FaultAdaptiveRHC`` (``options``: its horizon, degree, ...), as in
     ``scripts/f15_control.py``."""
-    from controllers.f15_control import FaultAdaptiveRHC
+    from controllers.f15 import FaultAdaptiveRHC
 
     return FaultAdaptiveRHC(_f15_model(env), control_dt=env.unwrapped.dt, **options)
 
 
 def _baseline_for_f15(env):
     """The fault-unaware ``TrimLQRPolicy`` of the nominal model (it has no options)."""
-    from controllers.f15_control import TrimLQRPolicy
+    from controllers.f15 import TrimLQRPolicy
 
     return TrimLQRPolicy(_f15_model(env))
 

@@ -11,9 +11,9 @@ tether_env/RigidTetherRetrieval-v0:
   init_from: agents/pretrained/ppo/tether_env_RigidTetherRetrieval-v0/seed{seed}
   n_envs: 8
   policy: MlpPolicy
+  scenario: perturbed
   env_kwargs:
     observation: measurement
-    initial_state_std: [0.1, 0.05, 0.05, 0.02]
   wrappers:
     - agents.wrappers.FilteredObservation
     - agents.wrappers.TimeFeature
@@ -34,9 +34,9 @@ tether_env/FlexibleTetherRetrieval-v0:
   init_from: agents/pretrained/ppo/tether_env_FlexibleTetherRetrieval-v0/seed{seed}
   n_envs: 4
   policy: MlpPolicy
+  scenario: perturbed
   env_kwargs:
     observation: measurement
-    initial_state_std: [0.1, 0.05, 0.05, 0.02]
   wrappers:
     - agents.wrappers.FilteredObservation
     - agents.wrappers.TimeFeature

@@ -1,0 +1,235 @@
+"""Joint state and fault estimation on the F-15-like plant: the filter models.
+
+The filters estimate a 16-component flight state in Euler-angle coordinates (north and east are
+dropped: nothing depends on them) together with the effective-deflection gain ``k`` and offset
+``b`` of both stabilator halves, which follow random walks in an augmented state
+(:func:`controllers.filters.augment_with_parameters`). The prior model propagates with one RK4
+step of :class:`~tether_env.physics.f15.F15Plant` over the 0.02 s control period (the truth
+takes two of 0.01 s) and measures with the plant's own measurement function, restricted to the
+channels of a sensor suite.
+
+Euler angles rather than the quaternion: sigma points and EKF perturbations of a quaternion leave
+the unit sphere, and its covariance is singular along the norm. The conversions below are
+analytic (complex-step safe) inside the flight envelope (|bank| < 180°, |pitch| < 90°,
+|heading| < 180°).
+
+The flights and the figures of merit of the estimation benchmark are in
+:mod:`controllers.f15.flights`.
+"""
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from controllers.filters import (
+    ExtendedKalmanFilter,
+    KalmanFilterBase,
+    SquareRootUKF,
+    UnscentedKalmanFilter,
+    augment_with_parameters,
+)
+from tether_env.envs.f15_fault import action_to_command
+from tether_env.physics.f15 import (
+    PARAMETER_NAMES,
+    F15Plant,
+    quaternion_from_euler,
+)
+from tether_env.physics.f15_sensors import sensor_truth
+
+__all__ = [
+    "ESTIMATED_PARAMETERS",
+    "N_AUGMENTED",
+    "N_FILTER_STATE",
+    "PARAMETER_INDEX",
+    "FILTER_KINDS",
+    "FILTER_STATE_NAMES",
+    "F15EstimationModel",
+    "euler_angles",
+    "to_filter_state",
+    "to_plant_state",
+]
+
+_DEG = np.pi / 180.0
+FILTER_STATE_NAMES = (
+    "altitude_ft", "u_fps", "v_fps", "w_fps", "roll_rad", "pitch_rad", "yaw_rad",
+    "p_rad_s", "q_rad_s", "r_rad_s", "power_left", "power_right",
+    "stabilator_left_rad", "stabilator_right_rad", "aileron_rad", "rudder_rad",
+)  # fmt: skip
+ESTIMATED_PARAMETERS = (
+    "k_stabilator_left",
+    "k_stabilator_right",
+    "b_stabilator_left",
+    "b_stabilator_right",
+)
+PARAMETER_INDEX = np.array([PARAMETER_NAMES.index(n) for n in ESTIMATED_PARAMETERS])
+N_FILTER_STATE = len(FILTER_STATE_NAMES)
+N_AUGMENTED = N_FILTER_STATE + len(ESTIMATED_PARAMETERS)
+FILTER_KINDS = ("srukf", "srukf_small_alpha", "ekf", "ukf")
+# One standard deviation of the process noise per 0.02 s step. The prior model is the truth
+# model up to the integration step, so the state noise is small; the fault parameters walk fast
+# enough to follow a lock within about a second.
+_STATE_NOISE = np.array(
+    [2e-3, 1e-3, 1e-3, 1e-3, 1e-6, 1e-6, 1e-6, 5e-6, 5e-6, 5e-6, 1e-6, 1e-6,
+     1e-4, 1e-4, 1e-6, 1e-6]
+)  # fmt: skip
+_PARAMETER_NOISE = np.array([0.02, 0.02, 0.2 * _DEG, 0.2 * _DEG])
+# Prior of the initial state: the environment's perturbation of the trim (uniform, so
+# half-range / sqrt(3)), and small values where the start is exact.
+_INITIAL_STD = np.array(
+    [1.0, 5.0 / np.sqrt(3), 0.1, 0.5, 2.0 * _DEG / np.sqrt(3), 0.5 * _DEG / np.sqrt(3),
+     0.01 * _DEG, *(0.5 * _DEG / np.sqrt(3),) * 3, 1e-3, 1e-3, *(0.01 * _DEG,) * 4]
+)  # fmt: skip
+_INITIAL_PARAMETER_STD = np.array([0.02, 0.02, 0.05 * _DEG, 0.05 * _DEG])
+
+
+def _half_angle_atan2(y, x):
+    """atan2(y, x) as 2 atan(y / (r + x)): analytic (complex step) away from x <= 0, y = 0."""
+    return 2.0 * np.arctan(y / (np.sqrt(x * x + y * y) + x))
+
+
+def euler_angles(quat):
+    """Roll, pitch, yaw of quaternions (K, 4), complex-step safe; the quaternion is normalised
+    with a complex-analytic norm so that its derivative survives."""
+    quat = quat / np.sqrt(np.sum(quat * quat, axis=-1, keepdims=True))
+    q0, q1, q2, q3 = np.moveaxis(quat, -1, 0)
+    roll = _half_angle_atan2(2 * (q0 * q1 + q2 * q3), 1 - 2 * (q1 * q1 + q2 * q2))
+    pitch = np.arcsin(2 * (q0 * q2 - q3 * q1))
+    yaw = _half_angle_atan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2 * q2 + q3 * q3))
+    return roll, pitch, yaw
+
+
+def to_filter_state(x):
+    """Plant states (K, 19) to filter states (K, 16)."""
+    x = np.atleast_2d(x)
+    roll, pitch, yaw = euler_angles(x[:, 6:10])
+    return np.column_stack([x[:, 2], x[:, 3:6], roll, pitch, yaw, x[:, 10:19]])
+
+
+def to_plant_state(xf):
+    """Filter states (K, 16) to plant states (K, 19) at north = east = 0."""
+    xf = np.atleast_2d(xf)
+    quat = quaternion_from_euler(xf[:, 4], xf[:, 5], xf[:, 6])
+    zeros = np.zeros((xf.shape[0], 2), dtype=xf.dtype)
+    return np.column_stack([zeros, xf[:, 0], xf[:, 1:4], quat, xf[:, 7:16]])
+
+
+class F15EstimationModel:
+    """Augmented flight-state and stabilator-fault model of the F-15 for the filters.
+
+    Parameters
+    ----------
+    plant : F15Plant
+        Prior model (the truth's own by default: the mismatch is the integration step).
+    sensors : sequence of Sensor
+        The suite the filter reads (its names select the measurement channels, its noise
+        gives R).
+    trim : TrimResult
+        Trim of the flight condition: initial estimate and the control used in ``hx``.
+    dt : float
+        Filter step (the environment's control period).
+    action_input : bool
+        ``fx`` takes the environment's normalised action (as
+        :class:`~controllers.in_the_loop.FilterInTheLoop` passes it) instead of the physical
+        control.
+
+    Attributes
+    ----------
+    augmented : AugmentedModel
+        ``fx(Z, u)``, ``hx(Z)`` on augmented states Z = [16 flight states, k_L, k_R, b_L, b_R],
+        with Q, x0, P0.
+    R : ndarray
+        Measurement noise covariance of the suite.
+    sensor_names : tuple of str
+    """
+
+    def __init__(
+        self, plant: F15Plant, sensors: Sequence, trim, dt: float = 0.02, action_input=False
+    ):
+        self.plant, self.trim, self.dt = plant, trim, float(dt)
+        self.action_input = action_input
+        self.sensor_names = tuple(s.name for s in sensors)
+        columns = sensor_truth(np.arange(13))
+        self.channels = np.concatenate([np.atleast_1d(columns[name]) for name in self.sensor_names])
+        self.sizes = [s.size for s in sensors]
+        self.R = np.diag(
+            np.concatenate([np.broadcast_to(s.noise_std, (s.size,)) for s in sensors]) ** 2
+        )
+        theta0 = plant.nominal_parameters[PARAMETER_INDEX]
+        self.augmented = augment_with_parameters(
+            self._propagate,
+            self._measure,
+            np.diag(_STATE_NOISE**2),
+            to_filter_state(trim.x)[0],
+            np.diag(_INITIAL_STD**2),
+            theta0,
+            np.diag(_INITIAL_PARAMETER_STD**2),
+            Q_theta=np.diag(_PARAMETER_NOISE**2),
+        )
+
+    def _full_parameters(self, theta):
+        p = np.broadcast_to(self.plant.nominal_parameters, theta.shape[:-1] + (10,))
+        p = p.astype(theta.dtype)
+        p[..., PARAMETER_INDEX] = theta
+        return p
+
+    def _propagate(self, X, u, theta):
+        if self.action_input:
+            u = action_to_command(np.clip(np.asarray(u, dtype=float), -1.0, 1.0), self.plant)
+        x = to_plant_state(X)
+        return to_filter_state(self.plant.step(x, u, self._full_parameters(theta), self.dt))
+
+    def _measure(self, X, theta):
+        x = to_plant_state(X)
+        out = self.plant.outputs(x, self.trim.u)
+        y = np.column_stack(
+            [out["airspeed"], out["alpha"], out["beta"], X[:, 7:10], X[:, 4:7], X[:, 0],
+             out["specific_force"]]
+        )  # fmt: skip
+        return y[:, self.channels]
+
+    def make_filter(self, kind: str) -> KalmanFilterBase:
+        """A fresh filter of one of :data:`FILTER_KINDS` on this model (NaN rows skipped)."""
+        options: dict[str, Any] = {"missing": "skip"}
+        if kind == "srukf":
+            cls = SquareRootUKF
+        elif kind == "srukf_small_alpha":
+            cls, options["alpha"] = SquareRootUKF, 1e-3
+        elif kind == "ekf":
+            cls = ExtendedKalmanFilter
+        elif kind == "ukf":
+            cls = UnscentedKalmanFilter
+        else:
+            raise ValueError(f"kind must be one of {FILTER_KINDS}, got {kind!r}")
+        return self.augmented.make_filter(cls, self.R, **options)
+
+    def make_filterpy(self):
+        """FilterPy's UKF on the same model (α = 1, β = 2, κ = 0), one model call per point."""
+        from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+        model = self.augmented
+        points = MerweScaledSigmaPoints(N_AUGMENTED, 1.0, 2.0, 0.0)
+        reference = UnscentedKalmanFilter(
+            N_AUGMENTED,
+            len(self.channels),
+            self.dt,
+            hx=lambda z: model.hx(z[None])[0],
+            fx=lambda z, dt, u: model.fx(z[None], u)[0],
+            points=points,
+        )
+        reference.x, reference.P = model.x0.copy(), model.P0.copy()
+        reference.Q, reference.R = model.Q.copy(), self.R.copy()
+        # FilterPy's update uses the sigma points of the last predict; before the first one,
+        # draw them from the prior (as our filters do at every update).
+        reference.sigmas_f = points.sigma_points(reference.x, reference.P)
+        return reference
+
+    def truth(self, states, params):
+        """Augmented truth (K, 20) from plant states (K, 19) and plant parameters (K, 10)."""
+        return np.column_stack([to_filter_state(states), np.atleast_2d(params)[:, PARAMETER_INDEX]])
+
+    def measurement(self, observation, fresh):
+        """The filter's measurement: the observation with the channels of stale sensors NaN."""
+        z = np.array(observation, dtype=float)
+        z[~np.repeat(np.asarray(fresh, dtype=bool), self.sizes)] = np.nan
+        return z

@@ -141,7 +141,7 @@ class FilteredObservation(gym.Wrapper):
         A measurement-observation environment (the tether's ``observation="measurement"``).
     factory : str
         Dotted name of ``factory(env) -> make_filter`` (default: the tether's square-root UKF,
-        :func:`controllers.tether_estimation.tether_filter_factory`).
+        :func:`controllers.tether.estimation.tether_filter_factory`).
 
     Attributes
     ----------
@@ -150,7 +150,7 @@ class FilteredObservation(gym.Wrapper):
     """
 
     def __init__(
-        self, env: gym.Env, factory: str = "controllers.tether_estimation.tether_filter_factory"
+        self, env: gym.Env, factory: str = "controllers.tether.estimation.tether_filter_factory"
     ):
         super().__init__(env)
         module, _, name = factory.rpartition(".")

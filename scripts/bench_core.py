@@ -35,14 +35,14 @@ def main(argv=None):
     _limit = pin_single_thread()
 
     from controllers.pseudospectral import solve_ocp
-    from controllers.tether_problems import STATIONKEEPING_X0, stationkeeping_problem
+    from controllers.tether import STATIONKEEPING_X0, stationkeeping_problem
 
     problem = stationkeeping_problem()
     try:
         import casadi  # noqa: F401
 
         from controllers.peers.casadi_lgl import solve_lgl_ipopt
-        from controllers.tether_problems import rigid_dynamics_casadi
+        from controllers.tether import rigid_dynamics_casadi
 
         have_peer = True
     except ImportError:

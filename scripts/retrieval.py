@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from controllers.tether import tether_rhc
 from controllers.threads import pin_single_thread
 
 PLANTS = {
@@ -35,11 +36,10 @@ def run(plant, method="newton", degree=30, alpha=0.94, delay=0.0, seed=0):
 
     import tether_env  # noqa: F401  (registers the environments)
     from controllers.evaluation import rollout
-    from controllers.rhc import RecedingHorizonPolicy
 
     env = gym.make(PLANTS[plant])
     task = env.unwrapped
-    policy = RecedingHorizonPolicy.for_tether(
+    policy = tether_rhc(
         env,
         method=method,
         degree=degree,

@@ -50,7 +50,7 @@ def timed(function, repeat):
 
 def measure(degrees, repeat, peer):
     from controllers.pseudospectral import solve_ocp
-    from controllers.tether_problems import STATIONKEEPING_X0, stationkeeping_problem
+    from controllers.tether import STATIONKEEPING_X0, stationkeeping_problem
 
     problem = stationkeeping_problem()
     rows = []
@@ -92,7 +92,7 @@ def measure(degrees, repeat, peer):
             )
         if peer:
             from controllers.peers.casadi_lgl import solve_lgl_ipopt
-            from controllers.tether_problems import rigid_dynamics_casadi
+            from controllers.tether import rigid_dynamics_casadi
 
             direct = solve_lgl_ipopt(problem, rigid_dynamics_casadi, STATIONKEEPING_X0, degree)
             rows.append(

@@ -153,7 +153,7 @@ class _LinearLaw:
 def test_filtered_observation_gives_the_estimates_filter_in_the_loop_gives():
     from controllers.evaluation import rollout
     from controllers.in_the_loop import FilterInTheLoop
-    from controllers.tether_estimation import tether_filter_factory
+    from controllers.tether import tether_filter_factory
 
     kwargs = dict(observation="measurement", episode_length=0.2, initial_state_std=[0.1] * 4)
     trained_view = FilteredObservation(gym.make(RIGID, **kwargs))

@@ -15,7 +15,7 @@ from tiny_agents import train_tiny_ppo
 import agents.benchmark as bench
 from agents.benchmark.families.tether import SUCCESS_TOLERANCE
 from agents.training import EVAL_SEEDS
-from controllers.baselines import FeedbackLinearisedRetrieval
+from controllers.tether import FeedbackLinearisedRetrieval
 
 RIGID = "tether_env/RigidTetherRetrieval-v0"
 FLEXIBLE = "tether_env/FlexibleTetherRetrieval-v0"
@@ -228,7 +228,7 @@ def test_an_agent_trained_on_estimates_is_scored_behind_the_filter_it_was_traine
 
 def test_baseline_retrieves_the_paper_task_with_the_law_it_states():
     env = gym.make(RIGID)
-    policy = FeedbackLinearisedRetrieval.for_tether(env)
+    policy = FeedbackLinearisedRetrieval(env)
     obs = np.array([0.2, -0.1, 0.7, -0.05])
     theta, rate, lam, lam_rate = obs
     w, k = 1.0, 2.0

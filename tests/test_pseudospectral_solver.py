@@ -6,7 +6,7 @@ from scipy.integrate import solve_bvp, solve_ivp
 
 from controllers.numdiff import jacobian
 from controllers.pseudospectral import OptimalControlProblem, solve_ocp
-from controllers.tether_problems import STATIONKEEPING_X0, stationkeeping_problem
+from controllers.tether import STATIONKEEPING_X0, stationkeeping_problem
 from tether_env.physics import rigid_tether
 
 # --- Table 1 of Williams (stationkeeping) --------------------------------------------------------
@@ -314,7 +314,7 @@ def test_bad_solver_input_raises(x0, kwargs, match):
 def test_casadi_lgl_peer_reproduces_the_papers_npsol_column():
     pytest.importorskip("casadi")
     from controllers.peers.casadi_lgl import solve_lgl_ipopt
-    from controllers.tether_problems import rigid_dynamics_casadi
+    from controllers.tether import rigid_dynamics_casadi
 
     npsol = {20: 11.0382090, 30: 11.0312212}
     for degree, expected in npsol.items():
@@ -327,7 +327,7 @@ def test_casadi_lgl_peer_reproduces_the_papers_npsol_column():
 
 def test_divergence_is_reported():
     # Two orbits of open-loop-unstable retrieval from a constant guess: Newton's steps blow up.
-    from controllers.tether_problems import retrieval_problem
+    from controllers.tether import retrieval_problem
 
     result = solve_ocp(retrieval_problem(horizon=4 * np.pi), [0, 0, 1, 0], degree=60)
     assert not result.success and result.status == 3 and "diverging" in result.message

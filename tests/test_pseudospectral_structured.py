@@ -7,7 +7,7 @@ from controllers.pseudospectral import OptimalControlProblem, solve_ocp, solver
 from controllers.pseudospectral.condense import CondensedCollocation, kinematic_pairs
 from controllers.pseudospectral.linear import ReusedLUSolver, SingularMatrixError
 from controllers.pseudospectral.nodes import differentiation_matrix, jgl_nodes
-from controllers.tether_problems import STATIONKEEPING_X0, stationkeeping_problem
+from controllers.tether import STATIONKEEPING_X0, stationkeeping_problem
 
 
 def dense_collocation_system(diff, a_tilde, coupling, g_hat, rhs_x, rhs_lam, x0, block, target):

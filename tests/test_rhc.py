@@ -7,8 +7,7 @@ import pytest
 import tether_env  # noqa: F401
 from controllers.evaluation import rollout
 from controllers.pseudospectral import solve_ocp
-from controllers.rhc import RecedingHorizonPolicy
-from controllers.tether_problems import retrieval_oracle, retrieval_problem
+from controllers.tether import retrieval_oracle, retrieval_problem, tether_rhc
 
 RIGID = "tether_env/RigidTetherRetrieval-v0"
 
@@ -19,7 +18,7 @@ def short_env(length=0.3):
 
 def test_first_decision_is_the_open_loop_optimum_initial_control():
     env = short_env()
-    policy = RecedingHorizonPolicy.for_tether(env)
+    policy = tether_rhc(env)
     obs, _ = env.reset(seed=0)
     action, _ = policy.predict(obs, episode_start=True)
     optimum = solve_ocp(retrieval_problem(), obs, degree=30, alpha=0.94, beta=0.94)
@@ -32,7 +31,7 @@ def test_first_decision_is_the_open_loop_optimum_initial_control():
 @pytest.mark.slow
 def test_closed_loop_cost_is_close_to_the_whole_episode_optimum():
     env = gym.make(RIGID)
-    episode = rollout(env, RecedingHorizonPolicy.for_tether(env), seed=0)
+    episode = rollout(env, tether_rhc(env), seed=0)
     closed_loop = -episode.episode_return
     task = env.unwrapped
     oracle = retrieval_oracle(
@@ -58,15 +57,11 @@ def test_evaluate_policy_on_a_vectorised_env_equals_our_loop():
     ours = []
     for x0 in starts:
         env = short_env()
-        ours.append(
-            rollout(
-                env, RecedingHorizonPolicy.for_tether(env), options={"initial_state": x0}
-            ).episode_return
-        )
+        ours.append(rollout(env, tether_rhc(env), options={"initial_state": x0}).episode_return)
 
     vec = make_vec_env(lambda: short_env(), n_envs=2)
     vec.set_options([{"initial_state": x0} for x0 in starts])
-    policy = RecedingHorizonPolicy.for_tether(short_env())
+    policy = tether_rhc(short_env())
     returns, lengths = evaluate_policy(policy, vec, n_eval_episodes=2, return_episode_rewards=True)
     assert len(policy.logs) == 2  # one warm start per sub-environment
     # SB3 accumulates the rewards in float32.
@@ -75,7 +70,7 @@ def test_evaluate_policy_on_a_vectorised_env_equals_our_loop():
 
 def test_episode_start_restarts_the_warm_start():
     env = short_env()
-    policy = RecedingHorizonPolicy.for_tether(env)
+    policy = tether_rhc(env)
     obs, _ = env.reset(seed=0)
     first, _ = policy.predict(obs, episode_start=True)
     for _ in range(5):
@@ -89,7 +84,7 @@ def test_episode_start_restarts_the_warm_start():
 def test_solver_failure_falls_back_and_is_counted():
     env = short_env()
     task = env.unwrapped
-    policy = RecedingHorizonPolicy.for_tether(env)
+    policy = tether_rhc(env)
     obs, _ = env.reset(seed=0)
     for _ in range(3):
         obs, *_ = env.step(policy.predict(obs)[0])
@@ -102,7 +97,7 @@ def test_solver_failure_falls_back_and_is_counted():
     assert action[0] == pytest.approx(expected, abs=1e-6)
     assert log.failures == 1 and log.fallbacks == 1
 
-    cold = RecedingHorizonPolicy.for_tether(env, max_iter=1)
+    cold = tether_rhc(env, max_iter=1)
     action, _ = cold.predict(obs, episode_start=True)
     assert cold.logs[0].applied == ["u_d"] and cold.logs[0].fallbacks == 1
     assert action[0] == pytest.approx(task.tension_to_action(task.u_desired), abs=1e-6)
@@ -111,7 +106,7 @@ def test_solver_failure_falls_back_and_is_counted():
 def test_delay_applies_the_previous_plan_until_the_new_one_is_ready():
     env = short_env()
     dt = env.unwrapped.control_dt
-    policy = RecedingHorizonPolicy.for_tether(env, delay=2.5 * dt)  # ready 3 samples later
+    policy = tether_rhc(env, delay=2.5 * dt)  # ready 3 samples later
     obs, _ = env.reset(seed=0)
     for _ in range(5):
         obs, *_ = env.step(policy.predict(obs, episode_start=not policy.logs)[0])
@@ -120,6 +115,6 @@ def test_delay_applies_the_previous_plan_until_the_new_one_is_ready():
 
 
 def test_bad_observation_raises():
-    policy = RecedingHorizonPolicy.for_tether(short_env())
+    policy = tether_rhc(short_env())
     with pytest.raises(ValueError, match="NaN"):
         policy.predict(np.array([0.0, np.nan, 1.0, 0.0]))

@@ -7,8 +7,7 @@ import tether_env  # noqa: F401
 from controllers.evaluation import rollout
 from controllers.filters import ExtendedKalmanFilter
 from controllers.in_the_loop import FilterInTheLoop
-from controllers.rhc import RecedingHorizonPolicy
-from controllers.tether_estimation import tether_filter_factory
+from controllers.tether import tether_filter_factory, tether_rhc
 
 RIGID = "tether_env/RigidTetherRetrieval-v0"
 
@@ -16,9 +15,7 @@ RIGID = "tether_env/RigidTetherRetrieval-v0"
 def test_filter_in_the_loop_tracks_the_state_and_matches_full_state_control():
     kwargs = dict(episode_length=1.0, initial_state_std=[0.02, 0.01, 0.01, 0.005])
     measured = gym.make(RIGID, observation="measurement", **kwargs)
-    policy = FilterInTheLoop(
-        RecedingHorizonPolicy.for_tether(measured), tether_filter_factory(measured)
-    )
+    policy = FilterInTheLoop(tether_rhc(measured), tether_filter_factory(measured))
     estimates, truth = [], []
     obs, info = measured.reset(seed=7)
     start = True
@@ -36,12 +33,10 @@ def test_filter_in_the_loop_tracks_the_state_and_matches_full_state_control():
     assert policy.stats.fallbacks == 0
 
     full = gym.make(RIGID, **kwargs)
-    reference = rollout(full, RecedingHorizonPolicy.for_tether(full), seed=7)
+    reference = rollout(full, tether_rhc(full), seed=7)
     with_filter = rollout(
         measured,
-        FilterInTheLoop(
-            RecedingHorizonPolicy.for_tether(measured), tether_filter_factory(measured)
-        ),
+        FilterInTheLoop(tether_rhc(measured), tether_filter_factory(measured)),
         seed=7,
     )
     # Same initial state (same seed), same objective: the estimate costs little.

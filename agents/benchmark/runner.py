@@ -19,10 +19,10 @@ from controllers.evaluation import TimedPolicy, rollout
 
 def filter_available() -> bool:
     """Whether the filter-in-the-loop kinds can run (controllers.in_the_loop and the tether
-    filter model, controllers.tether_estimation, import)."""
+    filter model, controllers.tether.estimation, import)."""
     try:
         from controllers.in_the_loop import FilterInTheLoop  # noqa: F401
-        from controllers.tether_estimation import tether_filter_factory  # noqa: F401
+        from controllers.tether import tether_filter_factory  # noqa: F401
     except ImportError:
         return False
     return True

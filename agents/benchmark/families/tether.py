@@ -8,6 +8,7 @@ import numpy as np
 
 from agents.benchmark.registry import EnvFamily, register_env_family
 from controllers.evaluation import Episode
+from controllers.tether import FeedbackLinearisedRetrieval, tether_rhc
 from tether_env.scenarios import FLEXIBLE_ID, RIGID_ID, scenarios
 
 SUCCESS_TOLERANCE = 0.01
@@ -75,14 +76,14 @@ def _tether_control_period_s(env) -> float:
 
 def _tether_filter(env) -> Callable:
     """The square-root UKF on the rigid model with the environment's sensors
-    (:func:`controllers.tether_estimation.tether_filter_factory`, its default noise levels)."""
-    from controllers.tether_estimation import tether_filter_factory
+    (:func:`controllers.tether.estimation.tether_filter_factory`, its default noise levels)."""
+    from controllers.tether import tether_filter_factory
 
     return tether_filter_factory(env)
 
 
 def _tether_oracle(env, episode: Episode) -> tuple[float, bool]:
-    from controllers.tether_problems import retrieval_oracle
+    from controllers.tether import retrieval_oracle
 
     states = episode.info_array("state")
     result = retrieval_oracle(
@@ -95,19 +96,7 @@ def _tether_oracle(env, episode: Episode) -> tuple[float, bool]:
     return (float(result.cost) if result.success else math.nan), bool(result.success)
 
 
-def _rhc_for_tether(env, **options):
-    from controllers.rhc import RecedingHorizonPolicy
-
-    return RecedingHorizonPolicy.for_tether(env, **options)
-
-
-def _baseline_for_tether(env, **options):
-    from controllers.baselines import FeedbackLinearisedRetrieval
-
-    return FeedbackLinearisedRetrieval.for_tether(env, **options)
-
-
-_TETHER_BUILDERS = {"rhc": _rhc_for_tether, "baseline": _baseline_for_tether}
+_TETHER_BUILDERS = {"rhc": tether_rhc, "baseline": FeedbackLinearisedRetrieval}
 for _env_id, _oracle in ((RIGID_ID, _tether_oracle), (FLEXIBLE_ID, None)):
     register_env_family(
         _env_id,

@@ -1,6 +1,6 @@
 # PPO trained on the square-root UKF's estimates: the measurement-observation tether envs with
 # agents.wrappers.FilteredObservation in front of the agent (the same filter as the benchmark's
-# "+filter" policies, controllers.tether_estimation.tether_filter_factory). Otherwise the
+# "+filter" policies, controllers.tether.estimation.tether_filter_factory). Otherwise the
 # hyperparameters of ../ppo.yml. Each seed starts from the state-trained agent of the same seed
 # (init_from) and trains on estimates for ~200k (rigid) / ~100k (flexible) more steps: from
 # scratch, 400k steps on estimates left seed 0 at the tumbling cost (151 on the evaluation seeds;

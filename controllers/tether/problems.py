@@ -13,6 +13,7 @@ __all__ = [
     "STATIONKEEPING_X0",
     "retrieval_oracle",
     "retrieval_problem",
+    "task_problem",
     "rigid_dynamics_casadi",
     "stationkeeping_problem",
 ]
@@ -76,6 +77,19 @@ def retrieval_problem(
     )
 
 
+def task_problem(task, horizon: float = 2.0) -> OptimalControlProblem:
+    """:func:`retrieval_problem` on the objective of a tether environment ``task`` (its Q, R,
+    S_f, x_f and u_d) over ``horizon``."""
+    return retrieval_problem(
+        horizon=horizon,
+        Q=task.Q,
+        R=task.R,
+        S_f=task.S_f,
+        x_target=task.x_target,
+        u_desired=task.u_desired,
+    )
+
+
 def retrieval_oracle(task, x0, guess_times, guess_states, guess_controls, *, degree=160):
     """The open-loop optimum of a whole retrieval episode: the solver with the episode as its
     horizon, at high degree, on the task's objective (the best any policy can do on the rigid
@@ -88,14 +102,7 @@ def retrieval_oracle(task, x0, guess_times, guess_states, guess_controls, *, deg
     """
     from controllers.pseudospectral import jgl_nodes, solve_ocp
 
-    problem = retrieval_problem(
-        horizon=task.episode_length,
-        Q=task.Q,
-        R=task.R,
-        S_f=task.S_f,
-        x_target=task.x_target,
-        u_desired=task.u_desired,
-    )
+    problem = task_problem(task, horizon=task.episode_length)
     times = np.asarray(guess_times, dtype=float)
     controls = np.asarray(guess_controls, dtype=float).reshape(-1)
     nodes_t = 0.5 * task.episode_length * (jgl_nodes(degree) + 1.0)

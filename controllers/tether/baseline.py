@@ -42,12 +42,6 @@ class FeedbackLinearisedRetrieval:
         self.bandwidth = float(bandwidth)
         self.libration_gain = float(libration_gain)
 
-    @classmethod
-    def for_tether(cls, env, **options) -> "FeedbackLinearisedRetrieval":
-        """The baseline for a tether environment (same as the constructor; mirrors
-        :meth:`controllers.rhc.RecedingHorizonPolicy.for_tether`)."""
-        return cls(env, **options)
-
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """Actions for one observation (theta, theta', Lambda, Lambda') or a batch of rows."""
         obs = np.asarray(observation, dtype=float)

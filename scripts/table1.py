@@ -32,8 +32,9 @@ PAPER_PROPOSED = {
     50: (11.0311297, 1.61),
     60: (11.0311276, 2.39),
 }
-#: Independent boundary-value solve of the continuous problem (DESIGN.md section 2); our
-#: exact-condition collocation reproduces it to 1e-9 at N >= 80 (tested).
+#: The optimum of the continuous problem, from a boundary-value solve of its necessary conditions
+#: independent of the collocation; our exact-condition collocation reproduces it to 1e-9 at
+#: N >= 80 (tested, docs/optimal_control.md).
 TRUE_OPTIMUM = 11.0311206720
 OURS = (("ql", "paper"), ("ql", "exact"), ("newton", "exact"))
 

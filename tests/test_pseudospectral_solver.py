@@ -11,7 +11,7 @@ from tether_env.physics import rigid_tether
 
 # --- Table 1 of Williams (stationkeeping) --------------------------------------------------------
 PAPER_PROPOSED = {30: 11.0275088, 40: 11.0310676, 50: 11.0311297, 60: 11.0311276}
-TRUE_OPTIMUM = 11.0311206720  # independent boundary-value solve (DESIGN.md section 2)
+TRUE_OPTIMUM = 11.0311206720  # boundary-value solve of the continuous necessary conditions
 N20_DISCRETE_OPTIMUM = 10.92199779
 
 

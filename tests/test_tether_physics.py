@@ -292,7 +292,8 @@ def test_mass_bookkeeping_through_bead_capture():
     [("hill", 2.0, 1e-6), ("exact", math.sqrt(4.0 - 6.0 / 338.9), 1e-4)],
 )
 def test_out_of_plane_libration_frequency(gravity, frequency, tolerance):
-    """2 in Hill gravity; sqrt(4 - 6 l / r0) in exact gravity (DESIGN.md section 6)."""
+    """2 in Hill gravity; sqrt(4 - 6 l / r0) in exact gravity (the linearised out-of-plane motion
+    about the local vertical, l / r0 = 1 / 338.9)."""
     model = FlexibleTether(gravity=gravity, three_dimensional=True)
     hold = model.reset_equilibrium(1.0)
     velocities = model.velocities

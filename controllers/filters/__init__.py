@@ -1,7 +1,7 @@
 """Sigma-point and extended Kalman filters with one interface (batched model calls).
 
 - :class:`SquareRootUKF`: square-root sigma-point filter, QR time update and downdate-free
-  measurement update (DESIGN.md §3).
+  measurement update (see docs/filters.md).
 - :class:`UnscentedKalmanFilter`: the covariance-form UKF it must equal.
 - :class:`ExtendedKalmanFilter`: analytic or batched numerical Jacobians, Joseph form.
 - :func:`augment_with_parameters`: joint state and parameter estimation.

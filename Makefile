@@ -1,4 +1,4 @@
-# tether-rhc: make demo | make test | make bench
+# tether-rhc: make test | make demo | make bench
 # Every target first runs an idempotent bootstrap of .venv (a no-op when pyproject.toml is unchanged).
 # The first interpreter on PATH that runs and is at least 3.11 (pyproject's requires-python);
 # 3.11 first, because our machines keep the CPU wheel of torch for it.  `make PYTHON=...` overrides.
@@ -37,11 +37,13 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -q
 
+# The results pages under docs/results/ and the README's headline table are written here, by the
+# scripts that measure them.
 demo: $(STAMP)
-	$(BIN)/python scripts/table1.py
-	mkdir -p results
-	$(BIN)/python scripts/retrieval.py --plot results/fig2.png
-	$(BIN)/python scripts/benchmark.py --quick --out results/
+	$(BIN)/python scripts/table1.py --page docs/results/table1.md
+	$(BIN)/python scripts/retrieval.py --plot docs/fig2.png --page docs/results/retrieval.md
+	$(BIN)/python scripts/benchmark.py --quick --out docs/results/benchmark \
+		--page docs/results/benchmark.md --readme README.md
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench.py

@@ -2,8 +2,8 @@
 
 Every policy plays the same episodes (environment, scenario, evaluation seed: common random
 numbers). Writes to ``--out`` (default results/): benchmark.md (the tables), benchmark.csv (one
-row per env, scenario and policy), episodes.csv (one row per episode), benchmark.json (issue 8's
-layout), benchmark_config.json (what was run, wall time) and the plots benchmark_cost.png,
+row per env, scenario and policy), episodes.csv (one row per episode), benchmark.json (the
+summary), benchmark_config.json (what was run, wall time) and the plots benchmark_cost.png,
 benchmark_trajectories.png and benchmark_learning_curves.png (when the RL runs have
 evaluations.csv). ``--json`` also prints the JSON. RL agents are the runs under ``--agents``
 (default agents/pretrained/<algo>/<env>/seed<k>).
@@ -106,6 +106,20 @@ def main(argv=None):
     parser.add_argument("--no-oracle", action="store_true", help="skip the oracle solves")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--quick", action="store_true", help="the make demo configuration")
+    parser.add_argument(
+        "--page",
+        type=Path,
+        default=None,
+        help="also write the tables as a results page with its provenance (command, date, "
+        "machine, versions), e.g. docs/results/benchmark.md",
+    )
+    parser.add_argument(
+        "--readme",
+        type=Path,
+        default=None,
+        help="rewrite the headline table of this README (between its headline markers) with "
+        "this run's environments",
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.envs, args.scenarios, args.seeds = QUICK["envs"], QUICK["scenarios"], QUICK["seeds"]
@@ -201,6 +215,21 @@ def main(argv=None):
             reference,
             out / "benchmark_learning_curves.png",
         )
+    if args.page is not None:
+        from agents.benchmark.pages import write_page
+
+        note = (
+            f"{len(tasks)} episodes, {wall:.0f} s of wall time; plots and CSV in `{out}/`.\n\n"
+            "Cost = −return (the paper's objective J on the tether), mean over evaluation seeds "
+            "with a bootstrap 95 % interval; RL: interquartile mean over training seeds."
+        )
+        write_page(args.page, "Head-to-head benchmark", note + "\n\n" + table)
+    if args.readme is not None:
+        from agents.benchmark.pages import HEADLINE_END, HEADLINE_START, replace_block
+
+        text = args.readme.read_text()
+        previous = text.split(HEADLINE_START)[-1].split(HEADLINE_END)[0]
+        args.readme.write_text(replace_block(text, bench.headline_table(summary, previous)))
     if args.json:
         print(bench.to_json(summary))
     else:

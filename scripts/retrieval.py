@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -175,6 +176,13 @@ def main(argv=None):
     parser.add_argument(
         "--compare", action="store_true", help="also sweep method x alpha on the rigid plant"
     )
+    parser.add_argument(
+        "--page",
+        type=Path,
+        default=None,
+        help="also write the runs as a results page with its provenance, e.g. "
+        "docs/results/retrieval.md",
+    )
     args = parser.parse_args(argv)
     delay = args.delay if args.delay == "measured" else float(args.delay)
     _limit = pin_single_thread()
@@ -199,6 +207,14 @@ def main(argv=None):
         print("\n\n".join(format_run(m) for m in runs))
         if args.plot:
             print(f"\nFig. 2 written to {args.plot}")
+    if args.page is not None:
+        from agents.benchmark.pages import write_page
+
+        report = "\n\n".join(format_run(m) for m in runs)
+        figure = f"![Fig. 2](../{Path(args.plot).name})\n\n" if args.plot else ""
+        write_page(
+            args.page, "Receding-horizon retrieval (Fig. 2)", f"{figure}```text\n{report}\n```"
+        )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -158,6 +159,13 @@ def main(argv=None):
         default=5,
         help="solves per row; the median time is reported (default: %(default)s)",
     )
+    parser.add_argument(
+        "--page",
+        type=Path,
+        default=None,
+        help="also write the table as a results page with its provenance, e.g. "
+        "docs/results/table1.md",
+    )
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error("--repeat must be >= 1")
@@ -175,6 +183,12 @@ def main(argv=None):
         print(json.dumps({"rows": rows, "true_optimum": TRUE_OPTIMUM}, indent=2))
     else:
         print(format_table(rows))
+    if args.page is not None:
+        from agents.benchmark.pages import write_page
+
+        write_page(
+            args.page, "Table 1 of Williams, reproduced", f"```text\n{format_table(rows)}\n```"
+        )
 
 
 if __name__ == "__main__":

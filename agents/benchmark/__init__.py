@@ -54,7 +54,14 @@ from agents.benchmark.registry import (
     register_env_family,
     scenarios,
 )
-from agents.benchmark.report import markdown_table, summary_rows, task_as_dict, to_json, write_csv
+from agents.benchmark.report import (
+    headline_table,
+    markdown_table,
+    summary_rows,
+    task_as_dict,
+    to_json,
+    write_csv,
+)
 from agents.benchmark.runner import (
     build_policy,
     deterministic_part,
@@ -100,6 +107,7 @@ __all__ = [
     "discover_agents",
     "episode_tasks",
     "f15_scenario",
+    "headline_table",
     "family_of",
     "filter_available",
     "interquartile_mean",

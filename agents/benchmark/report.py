@@ -149,3 +149,61 @@ def to_json(summary: dict) -> str:
 def task_as_dict(task: EpisodeTask) -> dict:
     """A task as JSON-ready data (for logs and reruns)."""
     return asdict(task)
+
+
+HEADLINE_SCENARIO = {"tether_env/F15Fault-v0": "hard_over"}
+"""The scenario a headline row shows (default ``"perturbed"``: the randomised tether starts)."""
+
+
+def headline_rows(summary: dict) -> dict[str, str]:
+    """One markdown row per environment of ``summary``: the RHC, the best RL policy (lowest
+    cost) and the baseline, each with its 95 % interval, and the RL policy's training cost."""
+
+    def cell(entry) -> str:
+        if entry is None:
+            return "–"
+        cost = entry["cost"]
+        return f"{_fmt(cost['mean'], 4)} [{_fmt(cost['ci95'][0], 4)}, {_fmt(cost['ci95'][1], 4)}]"
+
+    rows = {}
+    for env_id, env in summary["envs"].items():
+        scenario = HEADLINE_SCENARIO.get(env_id, "perturbed")
+        by_name = {
+            name: entry["scenarios"][scenario]
+            for name, entry in env["policies"].items()
+            if scenario in entry["scenarios"]
+        }
+        by_kind = {entry["kind"]: entry for entry in by_name.values()}
+        rl = {n: e for n, e in by_name.items() if e["kind"] in ("rl", "rl+filter")}
+        best = min(rl, key=lambda n: rl[n]["cost"]["mean"], default=None)
+        training = "–"
+        if best is not None and "training" in rl[best]:
+            steps, wall = rl[best]["training"]["timesteps"], rl[best]["training"]["wall_s"]
+            training = (
+                f"{int(np.median(steps)):,} steps, {np.median(wall) / 60:.1f} min "
+                f"(median of {len(steps)} seeds)"
+            )
+        rows[env_id] = (
+            f"| {env_id.split('/')[-1]} | {scenario} | {cell(by_kind.get('rhc'))} | "
+            + (f"{best} {cell(rl[best])}" if best else "–")
+            + f" | {cell(by_kind.get('baseline'))} | {training} |"
+        )
+    return rows
+
+
+HEADLINE_HEADER = (
+    "| environment | scenario | RHC | best RL | baseline | RL training cost |\n"
+    "|---|---|---|---|---|---|"
+)
+
+
+def headline_table(summary: dict, previous: str = "") -> str:
+    """The README's headline table: the rows of ``summary``'s environments, and the rows of
+    ``previous`` (the table as it stands) for environments this summary did not run."""
+    rows = {}
+    for line in previous.splitlines():
+        if line.startswith("| ") and not line.startswith(("| environment", "|---")):
+            rows[line.split(" | ")[0].removeprefix("| ")] = line
+    for env_id, row in headline_rows(summary).items():
+        rows[env_id.split("/")[-1]] = row
+    return "\n".join([HEADLINE_HEADER, *rows.values()])

@@ -48,7 +48,7 @@ def _nanmean(values) -> float:
 
 
 def _policy_summary(results: list[dict], references: dict, rng) -> dict:
-    """Aggregate of one policy's episodes (the JSON entry of issue 8, plus task metrics).
+    """Aggregate of one policy's episodes (its JSON entry, with the task metrics).
 
     ``references`` maps an output key to reference costs by (scenario, seed): each adds the
     paired difference cost - reference under that key (where the reference exists).
@@ -109,7 +109,7 @@ def _policy_summary(results: list[dict], references: dict, rng) -> dict:
 
 
 def summarise(results: Sequence[dict]) -> dict:
-    """Aggregate episode results into issue 8's JSON layout.
+    """Aggregate episode results into one JSON layout.
 
     ``{"envs": {ENV_ID: {"policies": {NAME: entry}}}}``: each entry aggregates every episode
     of that policy on that environment (all scenarios run) and has the same entry per scenario

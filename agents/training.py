@@ -24,13 +24,8 @@ normalisation itself), so the benchmark scores it exactly like the model-based p
 torch and stable-baselines3 are imported inside the functions: they take 3-4 s to import.
 """
 
-import csv
 import importlib
 import json
-import os
-import subprocess
-import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -143,28 +138,6 @@ def make_env(env_id: str, env_kwargs: dict | None = None, wrappers=()) -> gym.En
     return env
 
 
-def _git_revision() -> str | None:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=Path(__file__).resolve().parent,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
-def _atomic_save(save, path: Path):
-    """Write through ``save(temporary_path)`` and rename: a checkpoint is never half written."""
-    temporary = path.with_name(path.name + ".tmp")
-    save(temporary)
-    # SB3 appends .zip to a model path that lacks it.
-    written = temporary if temporary.exists() else temporary.with_name(temporary.name + ".zip")
-    os.replace(written, path)
-
-
 def _wrapper_attribute(env, wrapper_class, attribute):
     """``attribute`` of the first ``wrapper_class`` in ``env``'s wrapper chain, or None."""
     while isinstance(env, gym.Wrapper):
@@ -183,17 +156,88 @@ def _evaluation_costs(policy_factory, config, seeds):
     return np.array(costs)
 
 
-def _policy_from(model, vec_normalize, env_steps, action_center):
-    stats = vec_normalize.obs_rms if vec_normalize is not None and vec_normalize.norm_obs else None
-    return AgentPolicy(
-        model,
-        None if stats is None else stats.mean.copy(),
-        None if stats is None else stats.var.copy(),
-        vec_normalize.clip_obs if vec_normalize is not None else 10.0,
-        vec_normalize.epsilon if vec_normalize is not None else 1e-8,
-        env_steps,
-        action_center,
+def _source_run(config: AgentConfig, out: Path, seed: int) -> Path | None:
+    """The run a training continues: ``out`` itself when resuming, else the ``init_from`` run
+    (whose model, normalisation, step count and wall time it continues), else None."""
+    if (out / "model.zip").exists():
+        return out
+    if config.init_from is None:
+        return None
+    source = PROJECT_ROOT / config.init_from.format(seed=seed)
+    if not (source / "model.zip").exists():
+        raise FileNotFoundError(f"init_from: no model.zip in {source}")
+    return source
+
+
+def _model(config: AgentConfig, venv, seed: int, out: Path, source: Path | None):
+    """A new SB3 model on ``venv``, or the one of ``source`` (with its replay buffer when
+    resuming)."""
+    from stable_baselines3 import PPO, SAC, TD3
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    algorithm = {"ppo": PPO, "sac": SAC, "td3": TD3}[config.algo]
+    if source is not None:
+        # The observation space's bounds may differ from the source's (estimates instead of
+        # states, same shape); the network only depends on the shape.
+        model = algorithm.load(
+            source / "model.zip",
+            env=venv,
+            device="cpu",
+            custom_objects={
+                "observation_space": venv.observation_space,
+                "tensorboard_log": str(out / "tb"),
+            },
+        )
+        if source == out and (out / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(out / "replay_buffer.pkl")
+        return model
+    hyper = dict(config.hyperparameters)
+    noise_std = hyper.pop("action_noise_std", None)
+    if noise_std is not None:
+        n_actions = venv.action_space.shape[0]
+        hyper["action_noise"] = NormalActionNoise(
+            np.zeros(n_actions), noise_std * np.ones(n_actions)
+        )
+    return algorithm(
+        config.policy,
+        venv,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+        tensorboard_log=str(out / "tb"),
+        **hyper,
     )
+
+
+def _metadata(config: AgentConfig, out: Path, seed: int, eval_seeds, source) -> dict:
+    """The run's metadata so far: read back when resuming, else new (continuing the wall time
+    of an ``init_from`` source)."""
+    path = out / "metadata.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    metadata = {
+        "algo": config.algo,
+        "env_id": config.env_id,
+        "seed": seed,
+        "wall_s": 0.0,
+        "eval_seeds": list(eval_seeds),
+        "config": {
+            "n_envs": config.n_envs,
+            "env_kwargs": config.env_kwargs,
+            "wrappers": config.wrappers,
+            "normalize": config.normalize,
+            "hyperparameters": config.hyperparameters,
+        },
+    }
+    if source is not None:
+        started_from = json.loads((source / "metadata.json").read_text())
+        metadata["wall_s"] = started_from["wall_s"]
+        metadata["init_from"] = {
+            "path": config.init_from.format(seed=seed),
+            "timesteps": started_from["timesteps"],
+            "wall_s": started_from["wall_s"],
+        }
+    return metadata
 
 
 def train(
@@ -210,168 +254,51 @@ def train(
 ) -> Path:
     """Train (or resume) one agent; returns the run directory. See the module docstring."""
     import torch
-    from stable_baselines3 import PPO, SAC, TD3
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.callbacks import EvaluateAndCheckpoint, RunRecorder
 
     torch.set_num_threads(1)
     config = load_config(algo, env_id, config_path)
     total = int(config.n_timesteps if timesteps is None else timesteps)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    classes = {"ppo": PPO, "sac": SAC, "td3": TD3}
     venv = make_vec_env(
         lambda: make_env(env_id, config.env_kwargs, config.wrappers),
         n_envs=config.n_envs,
         seed=seed,
     )
-    resuming = (out / "model.zip").exists()
-    # A run that starts from another (``init_from``) continues its model, normalisation, step
-    # count and wall time: its training cost includes the run it started from.
-    source = out if resuming else None
-    if source is None and config.init_from is not None:
-        source = PROJECT_ROOT / config.init_from.format(seed=seed)
-        if not (source / "model.zip").exists():
-            raise FileNotFoundError(f"init_from: no model.zip in {source}")
+    source = _source_run(config, out, seed)
     normalize_kwargs = config.normalize if isinstance(config.normalize, dict) else {}
-    hyper = dict(config.hyperparameters)
     if source is not None and config.normalize:
         venv = VecNormalize.load(str(source / "vecnormalize.pkl"), venv)
     elif config.normalize:
-        venv = VecNormalize(venv, gamma=hyper.get("gamma", 0.99), **normalize_kwargs)
+        gamma = config.hyperparameters.get("gamma", 0.99)
+        venv = VecNormalize(venv, gamma=gamma, **normalize_kwargs)
     vec_normalize = venv if isinstance(venv, VecNormalize) else None
-    if source is not None:
-        # The observation space's bounds may differ from the source's (estimates instead of
-        # states, same shape); the network only depends on the shape.
-        model = classes[algo].load(
-            source / "model.zip",
-            env=venv,
-            device="cpu",
-            custom_objects={
-                "observation_space": venv.observation_space,
-                "tensorboard_log": str(out / "tb"),
-            },
-        )
-        if resuming and (out / "replay_buffer.pkl").exists():
-            model.load_replay_buffer(out / "replay_buffer.pkl")
-    else:
-        noise_std = hyper.pop("action_noise_std", None)
-        if noise_std is not None:
-            n_actions = venv.action_space.shape[0]
-            hyper["action_noise"] = NormalActionNoise(
-                np.zeros(n_actions), noise_std * np.ones(n_actions)
-            )
-        model = classes[algo](
-            config.policy,
-            venv,
-            seed=seed,
-            device="cpu",
-            verbose=0,
-            tensorboard_log=str(out / "tb"),
-            **hyper,
-        )
+    model = _model(config, venv, seed, out, source)
     probe = make_env(env_id, config.env_kwargs, config.wrappers)
-    env_steps = _wrapper_attribute(probe, TimeFeature, "max_steps")
-    action_center = _wrapper_attribute(probe, CenteredAction, "center")
-    metadata_path = out / "metadata.json"
-    if metadata_path.exists():
-        metadata = json.loads(metadata_path.read_text())
-    else:
-        metadata = {
-            "algo": algo,
-            "env_id": env_id,
-            "seed": seed,
-            "wall_s": 0.0,
-            "eval_seeds": list(eval_seeds),
-            "config": {
-                "n_envs": config.n_envs,
-                "env_kwargs": config.env_kwargs,
-                "wrappers": config.wrappers,
-                "normalize": config.normalize,
-                "hyperparameters": config.hyperparameters,
-            },
-        }
-        if source is not None:
-            started_from = json.loads((source / "metadata.json").read_text())
-            metadata["wall_s"] = started_from["wall_s"]
-            metadata["init_from"] = {
-                "path": config.init_from.format(seed=seed),
-                "timesteps": started_from["timesteps"],
-                "wall_s": started_from["wall_s"],
-            }
-    started = time.perf_counter()
-    wall_before = metadata["wall_s"]
-
-    def checkpoint():
-        _atomic_save(lambda p: model.save(p), out / "model.zip")
-        if vec_normalize is not None:
-            _atomic_save(lambda p: vec_normalize.save(str(p)), out / "vecnormalize.pkl")
-        if hasattr(model, "save_replay_buffer"):
-            _atomic_save(lambda p: model.save_replay_buffer(p), out / "replay_buffer.pkl")
-        metadata.update(
-            timesteps=int(model.num_timesteps),
-            wall_s=wall_before + time.perf_counter() - started,
-            command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
-            git_revision=_git_revision(),
-            time_feature_steps=env_steps,
-            action_center=np.asarray(action_center).tolist() if action_center is not None else None,
-            environment_wrappers=environment_wrappers(config.wrappers),
-        )
-        _atomic_save(lambda p: p.write_text(json.dumps(metadata, indent=2)), metadata_path)
-
-    def last_evaluated_timesteps():
-        if not (out / "evaluations.csv").exists():
-            return None
-        last = (out / "evaluations.csv").read_text().strip().splitlines()[-1]
-        return int(last.split(",")[0]) if last[0].isdigit() else None
-
-    def evaluate_and_checkpoint():
-        costs = _evaluation_costs(
-            lambda: _policy_from(model, vec_normalize, env_steps, action_center),
-            config,
-            eval_seeds,
-        )
-        new_file = not (out / "evaluations.csv").exists()
-        with open(out / "evaluations.csv", "a", newline="") as handle:
-            writer = csv.writer(handle)
-            if new_file:
-                writer.writerow(["timesteps", "wall_s", "mean_cost", "std_cost"])
-            writer.writerow(
-                [
-                    model.num_timesteps,
-                    f"{wall_before + time.perf_counter() - started:.2f}",
-                    f"{costs.mean():.6g}",
-                    f"{costs.std():.6g}",
-                ]
-            )
-        checkpoint()
-        return costs
-
-    class EvaluateAndCheckpoint(BaseCallback):
-        """Every ``eval_freq`` steps: score on the evaluation seeds, log, checkpoint."""
-
-        def __init__(self):
-            super().__init__()
-            self._next = (model.num_timesteps // eval_freq + 1) * eval_freq
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps >= self._next:
-                self._next += eval_freq
-                self.logger.record("eval/mean_cost", float(evaluate_and_checkpoint().mean()))
-            return True
-
+    recorder = RunRecorder(
+        out,
+        model,
+        vec_normalize,
+        _metadata(config, out, seed, eval_seeds, source),
+        lambda policy_factory: _evaluation_costs(policy_factory, config, eval_seeds),
+        _wrapper_attribute(probe, TimeFeature, "max_steps"),
+        _wrapper_attribute(probe, CenteredAction, "center"),
+        environment_wrappers(config.wrappers),
+    )
     remaining = total - model.num_timesteps
     if remaining > 0:
         model.learn(
             remaining,
-            callback=EvaluateAndCheckpoint(),
+            callback=EvaluateAndCheckpoint(recorder, eval_freq),
             progress_bar=progress_bar,
             reset_num_timesteps=source is None,
             tb_log_name=f"{algo}_seed{seed}",
         )
-    if last_evaluated_timesteps() != model.num_timesteps:
-        evaluate_and_checkpoint()
+    if recorder.last_evaluated_timesteps() != model.num_timesteps:
+        recorder.evaluate_and_checkpoint()
     venv.close()
     return out

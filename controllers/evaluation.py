@@ -1,13 +1,63 @@
 """Run a policy with SB3's ``predict`` interface through one Gymnasium episode and keep
-everything a benchmark needs, and time its decisions."""
+everything a benchmark needs, and time its decisions.
+
+Policies that can fail in ways an episode's return does not show (a solver that did not
+converge, a filter that was repaired or restarted) report it through one small protocol,
+:class:`ReportsDiagnostics`: a ``diagnostics()`` method returning :class:`Diagnostics`.
+"""
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Episode", "TimedPolicy", "rollout"]
+__all__ = [
+    "Diagnostics",
+    "Episode",
+    "ReportsDiagnostics",
+    "TimedPolicy",
+    "latency_summary",
+    "policy_diagnostics",
+    "rollout",
+]
+
+
+class Diagnostics(NamedTuple):
+    """Counters of a policy's numerical trouble so far: ``solver_failures`` (decisions whose
+    solve failed) and ``fallbacks`` (decisions or filter steps that fell back to something
+    safe: a previous plan, a repaired covariance, a restarted filter)."""
+
+    solver_failures: int = 0
+    fallbacks: int = 0
+
+    def __add__(self, other: "Diagnostics") -> "Diagnostics":
+        return Diagnostics(
+            self.solver_failures + other.solver_failures, self.fallbacks + other.fallbacks
+        )
+
+
+@runtime_checkable
+class ReportsDiagnostics(Protocol):
+    """A policy that counts its numerical trouble."""
+
+    def diagnostics(self) -> Diagnostics: ...
+
+
+def policy_diagnostics(policy: Any) -> Diagnostics:
+    """The diagnostics of ``policy``; zeros for a policy that has none to report (an RL agent,
+    a feedback law)."""
+    return policy.diagnostics() if isinstance(policy, ReportsDiagnostics) else Diagnostics()
+
+
+def latency_summary(milliseconds) -> dict[str, float]:
+    """Median, 95th percentile and maximum of decision latencies in ms."""
+    ms = np.asarray(milliseconds, dtype=float)
+    return {
+        "median": float(np.median(ms)),
+        "p95": float(np.percentile(ms, 95)),
+        "max": float(ms.max()),
+    }
 
 
 @dataclass

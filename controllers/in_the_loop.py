@@ -5,6 +5,7 @@ from typing import Any
 
 import numpy as np
 
+from controllers.evaluation import Diagnostics, policy_diagnostics
 from controllers.filters.base import FilterDivergence, FilterStats, KalmanFilterBase
 
 __all__ = ["DIVERGENCES", "FilterInTheLoop", "advance_filter"]
@@ -106,6 +107,10 @@ class FilterInTheLoop:
         for f in self.filters:
             total = total + f.stats
         return total
+
+    def diagnostics(self) -> Diagnostics:
+        """The filters' fallbacks (repairs and restarts) and the wrapped policy's own."""
+        return Diagnostics(fallbacks=self.stats.fallbacks) + policy_diagnostics(self.policy)
 
     def reset(self) -> None:
         """Forget every filter; the next call starts a new episode in every sub-environment."""

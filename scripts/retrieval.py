@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.evaluation import latency_summary
 from controllers.tether import tether_rhc
 from controllers.threads import pin_single_thread
 
@@ -75,11 +76,7 @@ def run(plant, method="newton", degree=30, alpha=0.94, delay=0.0, seed=0):
         "cost": -episode.episode_return,
         "terminated": bool(episode.terminated),
         "termination_reason": episode.infos[-1]["termination_reason"],
-        "latency_ms": {
-            "median": float(np.median(latency_ms)),
-            "p95": float(np.percentile(latency_ms, 95)),
-            "max": float(latency_ms.max()),
-        },
+        "latency_ms": latency_summary(latency_ms),
         "iterations_mean": float(np.mean(log.iterations)),
         "decisions": len(log.latency),
         "failures": log.failures,

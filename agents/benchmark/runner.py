@@ -14,7 +14,7 @@ from agents.benchmark.registry import family_of, scenarios
 from agents.benchmark.spec import TIMING_FIELDS, EpisodeTask, PolicySpec, Scenario
 from agents.policy import PRETRAINED_DIR
 from agents.training import ALGORITHMS, EVAL_SEEDS
-from controllers.evaluation import TimedPolicy, rollout
+from controllers.evaluation import TimedPolicy, latency_summary, policy_diagnostics, rollout
 
 
 def filter_available() -> bool:
@@ -50,20 +50,6 @@ def build_policy(spec: PolicySpec, env) -> Any:
     return policy
 
 
-def _solver_counts(policy) -> tuple[int, int]:
-    """(solver failures, fallbacks) of a policy and of the filter in front of it."""
-    failures = fallbacks = 0
-    if hasattr(policy, "logs"):  # the receding-horizon controller
-        failures += sum(log.failures for log in policy.logs)
-        fallbacks += sum(log.fallbacks for log in policy.logs)
-    if hasattr(policy, "make_filter"):  # FilterInTheLoop: repairs and restarts of its filters
-        fallbacks += policy.stats.fallbacks
-        inner_failures, inner_fallbacks = _solver_counts(policy.policy)
-        failures += inner_failures
-        fallbacks += inner_fallbacks
-    return failures, fallbacks
-
-
 def make_env(task: EpisodeTask) -> gym.Env:
     """The environment of ``task`` (the measured one for the kinds behind the filter)."""
     family = family_of(task.env_id)
@@ -94,7 +80,8 @@ def run_episode(task: EpisodeTask) -> dict:
     policy = TimedPolicy(build_policy(task.policy, env))
     episode = rollout(env, policy, seed=task.seed)
     latency_ms = 1e3 * np.asarray(policy.latency)
-    failures, fallbacks = _solver_counts(policy.policy)
+    diagnostics = policy_diagnostics(policy.policy)
+    latency = latency_summary(latency_ms)
     last = episode.infos[-1]
     steps = episode.infos[1:]
     record = {
@@ -116,12 +103,12 @@ def run_episode(task: EpisodeTask) -> dict:
         ),
         "clipped_actions": int(sum(bool(i.get("action_clipped", False)) for i in steps)),
         **family.episode_metrics(env, episode),
-        "latency_ms_median": float(np.median(latency_ms)),
-        "latency_ms_p95": float(np.percentile(latency_ms, 95)),
-        "latency_ms_max": float(latency_ms.max()),
+        "latency_ms_median": latency["median"],
+        "latency_ms_p95": latency["p95"],
+        "latency_ms_max": latency["max"],
         "deadline_misses": int(np.sum(latency_ms > 1e3 * family.control_period_s(env))),
-        "solver_failures": failures,
-        "fallbacks": fallbacks,
+        "solver_failures": diagnostics.solver_failures,
+        "fallbacks": diagnostics.fallbacks,
         "oracle_cost": math.nan,
         "oracle_failed": False,
     }

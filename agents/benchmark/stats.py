@@ -8,6 +8,7 @@ import numpy as np
 from scipy import stats
 
 from agents.benchmark.registry import family_of
+from controllers.evaluation import latency_summary
 
 BOOTSTRAP_SEED = 8
 """Seed of the bootstrap resampling: the confidence intervals are reproducible."""
@@ -75,11 +76,7 @@ def _policy_summary(results: list[dict], references: dict, rng) -> dict:
             "clipped_actions": int(sum(r["clipped_actions"] for r in records)),
             "terminations": int(sum(r["terminated"] for r in records)),
         },
-        "latency_ms": {
-            "median": float(np.median(latency)),
-            "p95": float(np.percentile(latency, 95)),
-            "max": float(latency.max()),
-        },
+        "latency_ms": latency_summary(latency),
         "deadline_misses": int(sum(r["deadline_misses"] for r in records)),
         "solver_failures": int(sum(r["solver_failures"] for r in records)),
         "fallbacks": int(sum(r["fallbacks"] for r in records)),

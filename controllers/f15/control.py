@@ -30,6 +30,7 @@ from collections.abc import Callable
 import gymnasium as gym
 import numpy as np
 
+from controllers.evaluation import Diagnostics
 from controllers.f15.estimation import (
     N_FILTER_STATE,
     PARAMETER_INDEX,
@@ -126,6 +127,10 @@ class FaultAdaptiveRHC:
     def logs(self) -> list:
         """The solver's decision logs (those of :attr:`rhc`)."""
         return self.rhc.logs
+
+    def diagnostics(self) -> Diagnostics:
+        """Those of :attr:`rhc`."""
+        return self.rhc.diagnostics()
 
     def _problem(self, observation, time):
         gain, offset = self._fault

@@ -5,12 +5,23 @@ through whole episodes; only ``step`` and ``reset`` are timed, in CPU time of th
 (``time.process_time``) so that other jobs on a shared machine inflate the figures less; the
 load average is printed with them. The tether environments run
 the baseline retrieval feedback (``rigid_tether.retrieval_feedback``), Pendulum-v1 random
-actions drawn beforehand. Targets (issue 3): rigid >= 30,000 steps/s, flexible >= 1,000
-steps/s at the 0.01 sample and default accuracy (a 2-orbit episode in <= 1.5 s).
+actions drawn beforehand. Targets: rigid >= 30,000 steps/s; flexible >= 8,000 steps/s and
+>= 0.15x Pendulum-v1 at the 0.01 sample and default accuracy.
+
+A second table times the flexible tether's compiled integrator against the numpy reference of
+the same model (``FlexibleTether(use_kernels=False)``), interleaved in this process so that the
+shared machine's load hits both alike: ``advance`` over one 0.01 sample (with the state cost, as
+the environment calls it) and the environment's ``step`` with either integrator. Last, the
+numba compile time with an empty cache and the first-call latency with the cache filled, each
+in a fresh interpreter (``--no-compile`` skips them).
 """
 
 import argparse
+import copy
 import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import gymnasium as gym
@@ -22,6 +33,16 @@ from tether_env.physics.rigid_tether import retrieval_feedback
 
 RIGID = "tether_env/RigidTetherRetrieval-v0"
 FLEXIBLE = "tether_env/FlexibleTetherRetrieval-v0"
+TARGET_FLEXIBLE, TARGET_FLEXIBLE_VS_PENDULUM = 8_000, 0.15
+_FIRST_CALL = """
+import time
+start = time.perf_counter()
+from tether_env.physics.flexible_tether import FlexibleTether
+model = FlexibleTether()
+imported = time.perf_counter()
+model.advance(3.0, 0.01, lambda *x: x[0] * x[0])
+print(imported - start, time.perf_counter() - imported)
+"""
 
 
 def _single_env_rate(env, policy, seconds: float) -> tuple[float, int]:
@@ -61,9 +82,86 @@ def _vector_rate(num_envs: int, seconds: float) -> float:
     return steps / busy
 
 
+def _interleaved(calls, rounds=7, minimum_seconds=0.05):
+    """CPU seconds per call of each callable, best of ``rounds`` rounds that run them in turn."""
+    best = [float("inf")] * len(calls)
+    for _ in range(rounds):
+        for k, call in enumerate(calls):
+            start, n = time.process_time(), 0
+            while True:
+                call()
+                n += 1
+                elapsed = time.process_time() - start
+                if elapsed >= minimum_seconds:
+                    break
+            best[k] = min(best[k], elapsed / n)
+    return best
+
+
+def _first_call_seconds(cache_dir):
+    """(import + model construction, first advance) seconds in a fresh interpreter."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run(
+        [sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True
+    )
+    return tuple(float(v) for v in out.stdout.split())
+
+
+def kernel_table(seconds, peer, compile_times=True):
+    """Print the kernel-versus-reference table (see the module docstring)."""
+    env = gym.make(FLEXIBLE)
+    _, info = env.reset(seed=0)
+    tether = env.unwrapped.tether
+    models = [copy.deepcopy(tether) for _ in range(2)]  # the env's model, twice
+    models[0].use_kernels = False
+    hold = models[0].reset_equilibrium(1.0, 0.1, 0.05, -0.1)
+    models[1].reset_equilibrium(1.0, 0.1, 0.05, -0.1)
+    cost = env.unwrapped.state_cost
+
+    def advance(model):
+        return lambda: model.advance(hold, 0.01, cost)  # a bounded libration at hold tension
+
+    def stepper(use_kernels, steps=20):
+        def run():
+            nonlocal info
+            tether.use_kernels = use_kernels  # the env's model, toggled for this run only
+            for _ in range(steps):
+                _, _, terminated, truncated, info = env.step(_feedback(env.unwrapped, info))
+                if terminated or truncated:
+                    _, info = env.reset()
+            tether.use_kernels = True
+
+        return run
+
+    rounds = max(3, int(seconds * 2))
+    advance_times = _interleaved([advance(models[0]), advance(models[1])], rounds)
+    env_times = _interleaved([stepper(False), stepper(True)], rounds)
+    header = f"{'numpy':>10s} {'numba':>10s} {'speed-up':>9s}"
+    print(f"\n{'flexible tether (interleaved A/B)':46s} {header}")
+    print(
+        f"{'advance, one 0.01 sample (us)':46s} {advance_times[0] * 1e6:10.1f} "
+        f"{advance_times[1] * 1e6:10.1f} {advance_times[0] / advance_times[1]:9.1f}"
+    )
+    ref_rate, ker_rate = 20 / env_times[0], 20 / env_times[1]
+    print(
+        f"{'FlexibleTetherRetrieval-v0 step (steps/s)':46s} {ref_rate:10.0f} {ker_rate:10.0f} "
+        f"{ker_rate / ref_rate:9.1f}"
+    )
+    print(f"{'  vs Pendulum-v1':46s} {ref_rate / peer:10.3f} {ker_rate / peer:10.3f}")
+    if compile_times:
+        with tempfile.TemporaryDirectory() as cache:
+            cold = _first_call_seconds(cache)
+            warm = _first_call_seconds(cache)
+        print(
+            f"numba: first advance compiles in {cold[1]:.2f} s with an empty cache, "
+            f"{warm[1] * 1e3:.0f} ms with it filled (import + model construction {warm[0]:.2f} s)"
+        )
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3.0, help="stepping time per case")
+    parser.add_argument("--no-compile", action="store_true", help="skip the compile timings")
     args = parser.parse_args(argv)
     _limit = pin_single_thread()  # the limit lasts while the limiter is referenced
 
@@ -88,12 +186,20 @@ def main(argv=None):
         ("verlet, 20 beads", {"n_beads": 20}),
     ):
         rate, _ = _single_env_rate(gym.make(FLEXIBLE, **kwargs), _feedback, args.seconds)
-        target = f"{1000:8d}" if not kwargs else ""
+        target = f"{TARGET_FLEXIBLE:8d}" if not kwargs else ""
         name = f"FlexibleTetherRetrieval-v0 ({label})"
         print(f"{name:46s} {rate:10.0f} {rate / peer:15.2f} {target}")
         if not kwargs:
             episode = 1257 / rate
-            print(f"  -> a 2-orbit flexible episode (1257 steps): {episode:.2f} s (target 1.5 s)")
+            print(f"  -> a 2-orbit flexible episode (1257 steps): {episode:.2f} s")
+            verdict = "met" if rate >= TARGET_FLEXIBLE else "NOT met"
+            peer_verdict = "met" if rate >= TARGET_FLEXIBLE_VS_PENDULUM * peer else "NOT met"
+            print(
+                f"  target: >= {TARGET_FLEXIBLE:,} steps/s: {verdict} "
+                f"({rate / TARGET_FLEXIBLE:.2f}x); >= {TARGET_FLEXIBLE_VS_PENDULUM:g}x "
+                f"Pendulum-v1: {peer_verdict} ({rate / peer:.3f}x)"
+            )
+    kernel_table(args.seconds, peer, compile_times=not args.no_compile)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

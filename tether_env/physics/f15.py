@@ -37,6 +37,10 @@ Modelling choices beyond the JSBSim file (see :class:`F15Params`):
 * Thrust follows JSBSim's FGTurbine without afterburner: ``T = T_mil (idle + (1 - idle) mil
   n²)`` with the engine power level n lagging the throttle (``engine_time_constant``).
 * Fuel is not burnt, the landing gear is up and ground effect uses the altitude above sea level.
+
+Real float64 input runs compiled kernels (:mod:`tether_env.physics.f15_kernels`, numba); complex
+input, and every input of a plant built with ``use_kernels=False``, runs the numpy reference
+(:meth:`F15Plant._evaluate`), which the kernels reproduce to a few units in the last place.
 """
 
 from dataclasses import dataclass, field
@@ -45,9 +49,15 @@ from typing import Literal
 import numpy as np
 import scipy.optimize
 
-from controllers.numdiff import jacobian
 from tether_env.physics.atmosphere import calibrated_to_true_airspeed, isa
 from tether_env.physics.f15_data import AERO_AXES, F15Data, load_f15_data
+from tether_env.physics.f15_kernels import (
+    N_AUXILIARY,
+    advance_rows,
+    evaluate_rows,
+    flatten_model,
+    pack_model,
+)
 
 __all__ = [
     "CONTROL_NAMES",
@@ -158,6 +168,27 @@ class FlightModes:
     eigenvalues: np.ndarray
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _float_rows(a):
+    """a as a C-contiguous float64 array of rows (a view where it is one already), or None
+    for complex, object or more than 2-D input."""
+    if type(a) is not np.ndarray:
+        a = np.asarray(a)
+    if a.dtype is not _FLOAT64:
+        if a.dtype.kind not in "fiub":
+            return None
+        a = a.astype(np.float64)
+    if a.ndim == 1:
+        a = a[None]
+    elif a.ndim != 2:
+        return None
+    if not a.flags.c_contiguous:
+        a = np.ascontiguousarray(a)
+    return a
+
+
 def _clip(x, low, high):
     """Clip that keeps the imaginary part (complex step) where x is inside the limits.
 
@@ -224,6 +255,9 @@ class F15Plant:
         Physical parameters and mismatch knobs.
     data : F15Data, optional
         Parsed JSBSim model; loaded from the installed package when omitted.
+    use_kernels : bool
+        Evaluate real input with the compiled kernels (default); False runs the numpy
+        reference for every input.
 
     Examples
     --------
@@ -233,7 +267,12 @@ class F15Plant:
     >>> xdot = plant.f(np.tile(trim.x, (64, 1)), np.tile(trim.u, (64, 1)))  # batch of 64
     """
 
-    def __init__(self, params: F15Params | None = None, data: F15Data | None = None):
+    def __init__(
+        self,
+        params: F15Params | None = None,
+        data: F15Data | None = None,
+        use_kernels: bool = True,
+    ):
         self.params = params if params is not None else F15Params()
         self.data = data if data is not None else load_f15_data(clq_sign=self.params.clq_sign)
         d, prm = self.data, self.params
@@ -279,6 +318,10 @@ class F15Plant:
         self._surface_max_col = self.surface_max[:, None]
         self._surface_rate_col = self.surface_rate[:, None]
         self.nominal_parameters = NOMINAL_PARAMETERS.copy()
+        self.use_kernels = bool(use_kernels)
+        self._kernel_model = pack_model(self)
+        self._kernel_arrays = flatten_model(self._kernel_model)
+        self._nominal_row = NOMINAL_PARAMETERS[None].copy()
 
     # ------------------------------------------------------------------ dynamics
     def _rows(self, x, u, p):
@@ -292,6 +335,43 @@ class F15Plant:
         if x.shape[1] != N_STATE:
             raise ValueError(f"x must have {N_STATE} columns, got shape {x.shape}")
         return x, u, p, single
+
+    def _kernel_rows(self, x, u, p):
+        """(x, u, p, single) as C-contiguous float64 rows for the kernels, u and p with one row
+        or as many as x; None where the numpy reference runs instead (kernels off, complex or
+        object input, or shapes that only broadcasting resolves)."""
+        if not self.use_kernels:
+            return None
+        single = np.ndim(x) == 1
+        x = _float_rows(x)
+        u = _float_rows(u)
+        p = self._nominal_row if p is None else _float_rows(p)
+        if x is None or u is None or p is None:
+            return None
+        rows = x.shape[0]
+        if (
+            x.shape[1] != N_STATE
+            or u.shape[1] != N_CONTROL
+            or p.shape[1] != N_PARAMETER
+            or (u.shape[0] != rows and u.shape[0] != 1)
+            or (p.shape[0] != rows and p.shape[0] != 1)
+        ):
+            return None
+        return x, u, p, single
+
+    def _kernel_evaluate(self, x, u, p):
+        """Kernel derivative (K, 19) and auxiliary variables (K, 14) of rows from _kernel_rows."""
+        xdot = np.empty((x.shape[0], N_STATE))
+        aux = np.empty((x.shape[0], N_AUXILIARY))
+        evaluate_rows(x, u, p, xdot, aux, *self._kernel_arrays)
+        return xdot, aux
+
+    def _kernel_advance(self, x, u, p, dt, steps, measure):
+        """Kernel state after ``steps`` RK4 steps and (if ``measure``) its measurements."""
+        x_next = np.empty((x.shape[0], N_STATE))
+        y = np.empty((x.shape[0], len(MEASUREMENT_NAMES) if measure else 0))
+        advance_rows(x, u, p, float(dt), steps, x_next, y, *self._kernel_arrays)
+        return x_next, y
 
     def _evaluate(self, x, u, p):
         """State derivative (K, 19) and auxiliary flight variables, all rows at once.
@@ -452,6 +532,11 @@ class F15Plant:
         -------
         ndarray of the shape of ``x``
         """
+        rows = self._kernel_rows(x, u, p)
+        if rows is not None:
+            x, u, p, single = rows
+            xdot, _ = self._kernel_evaluate(x, u, p)
+            return xdot[0] if single else xdot
         x, u, p, single = self._rows(x, u, p)
         xdot, _ = self._evaluate(x, u, p)
         return xdot[0] if single else xdot
@@ -459,6 +544,14 @@ class F15Plant:
     def outputs(self, x, u, p=None) -> dict:
         """Flight variables: airspeed, alpha, beta, mach, qbar, alpha_dot, specific force,
         thrust per engine, and roll/pitch/yaw (each an array over the rows)."""
+        rows = self._kernel_rows(x, u, p)
+        if rows is not None:
+            _, aux = self._kernel_evaluate(*rows[:3])
+            out = {name: aux[:, i] for i, name in enumerate(("airspeed", "alpha", "beta"))}
+            out["mach"], out["qbar"], out["alpha_dot"] = aux[:, 3], aux[:, 4], aux[:, 5]
+            out["specific_force"], out["thrust"] = aux[:, 6:9], aux[:, 9:11]
+            out["roll"], out["pitch"], out["yaw"] = aux[:, 11], aux[:, 12], aux[:, 13]
+            return out
         x, u, p, _ = self._rows(x, u, p)
         _, auxiliary = self._evaluate(x, u, p)
         auxiliary["roll"], auxiliary["pitch"], auxiliary["yaw"] = euler_from_quaternion(x[:, _QUAT])
@@ -466,6 +559,11 @@ class F15Plant:
 
     def h(self, x, u, p=None):
         """Measurement function: the true values of :data:`MEASUREMENT_NAMES`, shape (K, 13)."""
+        rows = self._kernel_rows(x, u, p)
+        if rows is not None:
+            x, u, p, single = rows
+            _, y = self._kernel_advance(x, u, p, 0.0, 0, True)
+            return y[0] if single else y
         x, u, p, single = self._rows(x, u, p)
         out = self.outputs(x, u, p)
         y = np.column_stack(
@@ -478,6 +576,11 @@ class F15Plant:
 
     def step(self, x, u, p=None, dt: float = 0.01):
         """One classical RK4 step with u and p held; the quaternion is renormalised after it."""
+        rows = self._kernel_rows(x, u, p)
+        if rows is not None:
+            x, u, p, single = rows
+            x_next, _ = self._kernel_advance(x, u, p, dt, 1, False)
+            return x_next[0] if single else x_next
         x, u, p, single = self._rows(x, u, p)
         k1, _ = self._evaluate(x, u, p)
         k2, _ = self._evaluate(x + 0.5 * dt * k1, u, p)
@@ -486,6 +589,37 @@ class F15Plant:
         x_next = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         x_next[:, _QUAT] /= np.linalg.norm(x_next[:, _QUAT], axis=1, keepdims=True)
         return x_next[0] if single else x_next
+
+    def advance(self, x, u, p=None, dt: float = 0.01, steps: int = 1):
+        """``steps`` calls of :meth:`step` followed by :meth:`h` at the end state, in one call.
+
+        Parameters
+        ----------
+        x, u, p : array_like
+            As for :meth:`f`; u and p are held over all steps.
+        dt : float
+            Step of each RK4 step.
+        steps : int
+            Number of RK4 steps (0 measures x itself).
+
+        Returns
+        -------
+        x_next : ndarray of the shape of ``x``
+        y : ndarray, shape (K, 13) or (13,)
+            :meth:`h` at ``x_next``.
+        """
+        steps = int(steps)
+        if steps < 0:
+            raise ValueError(f"steps must be >= 0, got {steps}")
+        rows = self._kernel_rows(x, u, p)
+        if rows is not None:
+            x, u, p, single = rows
+            x_next, y = self._kernel_advance(x, u, p, dt, steps, True)
+            return (x_next[0], y[0]) if single else (x_next, y)
+        x_next = np.asarray(x)
+        for _ in range(steps):
+            x_next = self.step(x_next, u, p, dt)
+        return x_next, self.h(x_next, u, p)
 
     # ------------------------------------------------------------------ trim, linearisation
     def level_state(self, altitude_ft, airspeed_fps, alpha, stabilator, throttle, heading=0.0):
@@ -528,22 +662,6 @@ class F15Plant:
         success = bool(solution.success and inside and np.max(np.abs(res[3:13])) < 1e-8)
         message = solution.message if inside else "trim needs a control beyond its limits"
         return TrimResult(x, u, alpha, stabilator, throttle, res, success, solution.status, message)
-
-    def linearise(self, x, u, p=None, method: str = "auto"):
-        """Jacobians A = df/dx (K, 19, 19) and B = df/du (K, 19, 5) at each row (or one point).
-
-        Uses :func:`controllers.numdiff.jacobian` (complex step by default: the model is
-        analytic away from the kinks of limits and tables).
-        """
-        x, u, p, single = self._rows(x, u, p)
-
-        def fun(z):
-            rows = z.shape[0] // x.shape[0]
-            return self.f(z[:, :N_STATE], z[:, N_STATE:], np.tile(p, (rows, 1)))
-
-        jac = jacobian(fun, np.concatenate([x, u], axis=1), method=method)
-        a, b = jac[:, :, :N_STATE], jac[:, :, N_STATE:]
-        return (a[0], b[0]) if single else (a, b)
 
 
 def flight_modes(a, airspeed_fps: float) -> FlightModes:

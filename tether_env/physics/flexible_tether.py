@@ -33,7 +33,10 @@ stability bound on the imaginary axis:
   2.8x the cost of Verlet); use it, or a smaller ``step_factor``, where accuracy matters more
   than speed.
 
-The cost is numpy's per-call overhead (~20-30 us per force evaluation at 5 beads, almost flat
+By default :meth:`FlexibleTether.advance` runs the compiled integrator loop of
+:mod:`tether_env.physics.flexible_tether_kernels` (numba); ``use_kernels=False`` runs the numpy
+reference below, which the kernel reproduces to a few units in the last place. The reference's
+cost is numpy's per-call overhead (~20-30 us per force evaluation at 5 beads, almost flat
 in the bead count), so the in-plane coordinates are held as complex numbers x + i y (a norm,
 a projection and the Coriolis term are then one call each) and, in 3-D, the out-of-plane
 coordinate as a real block packed behind them in the same vector. Implicit methods would allow
@@ -47,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tether_env.physics import flexible_tether_kernels as kernels
 from tether_env.physics.tether_units import TetherParameters
 
 __all__ = ["FlexibleTether", "SampleResult", "rigid_equivalent"]
@@ -127,6 +131,8 @@ class FlexibleTether:
         A bead closer than this fraction of Delta to the deployer is reeled in (default 0.1).
     three_dimensional : bool
         Beads move in 3-D (default in-plane).
+    use_kernels : bool
+        Integrate with the compiled kernel (default); False runs the numpy reference.
     """
 
     def __init__(
@@ -139,6 +145,7 @@ class FlexibleTether:
         step_factor: float = 0.8,
         capture_fraction: float = 0.1,
         three_dimensional: bool = False,
+        use_kernels: bool = True,
     ):
         if n_beads < 1:
             raise ValueError(f"n_beads must be >= 1, got {n_beads}")
@@ -168,6 +175,9 @@ class FlexibleTether:
         self.max_step = step_factor * STABILITY_LIMITS[integrator] / self.highest_mode
         self._inverse_radius_squared = 1.0 / self.radius**2
         self._two_over_radius = 2.0 / self.radius
+        self.use_kernels = bool(use_kernels)
+        self._kernel_constants = kernels.pack_parameters(self)
+        self._weights_key, self._weights = None, None
         self.reset_equilibrium(1.0)
 
     def _highest_mode_frequency(self) -> float:
@@ -287,6 +297,8 @@ class FlexibleTether:
     def segment_tensions(self) -> np.ndarray:
         """Tensions of the elastic segments from the deployer out, shape (n_beads - 1,)."""
         p, v, nodes = self._p, self._v, self._nodes
+        if self.use_kernels:
+            return kernels.segment_tensions(p, v, nodes, self.dim, self._kernel_constants)
         e, w = p[2:nodes] - p[1 : nodes - 1], v[2:nodes] - v[1 : nodes - 1]
         stretch_rate = (e.conjugate() * w).real
         length2 = (e * e.conjugate()).real
@@ -364,7 +376,19 @@ class FlexibleTether:
     def accelerations(self, positions: np.ndarray, velocities: np.ndarray, tension: float):
         """Node accelerations (n_beads + 1, d) (row 0, the deployer, is zero) at node arrays
         ``positions``, ``velocities`` and reel tension ``tension`` >= 0."""
-        packed = self._accelerations(self.pack(positions), self.pack(velocities), tension)
+        p, v = self.pack(positions), self.pack(velocities)
+        if self.use_kernels:
+            packed = kernels.accelerations(
+                p,
+                v,
+                self.masses,
+                self.dim,
+                float(tension),
+                self.gravity == "hill",
+                self._kernel_constants,
+            )
+        else:
+            packed = self._accelerations(p, v, tension)
         return self.unpack(packed)
 
     def _accelerations(self, p: np.ndarray, v: np.ndarray, tension: float) -> np.ndarray:
@@ -446,19 +470,62 @@ class FlexibleTether:
         tension = max(float(u), 0.0)
         steps = max(1, math.ceil(dt / self.max_step - 1e-9))
         h = dt / steps
-        run = self._verlet if self.integrator == "verlet" else self._rk4
-        samples = 4 * steps if self.integrator == "rk4" else steps + 1
-        tips = np.empty((samples, 4), dtype=complex) if state_cost is not None else None
-        weights, reeled = run(tension, h, steps, tips)
         cost = 0.0
-        if tips is not None:
-            position = self._unpack_points(tips[:, :2])
-            velocity = self._unpack_points(tips[:, 2:])
-            cost = float(state_cost(*rigid_equivalent(position, velocity)) @ weights)
+        if self.use_kernels:
+            rigid, reeled = self._integrate_compiled(tension, h, steps, state_cost is not None)
+            if state_cost is not None:
+                cost = float(state_cost(*rigid) @ self._quadrature_weights(h, steps))
+        else:
+            run = self._verlet if self.integrator == "verlet" else self._rk4
+            samples = 4 * steps if self.integrator == "rk4" else steps + 1
+            tips = np.empty((samples, 4), dtype=complex) if state_cost is not None else None
+            weights, reeled = run(tension, h, steps, tips)
+            if tips is not None:
+                position = self._unpack_points(tips[:, :2])
+                velocity = self._unpack_points(tips[:, 2:])
+                cost = float(state_cost(*rigid_equivalent(position, velocity)) @ weights)
         tensions = self.segment_tensions()
-        slack = tension == 0.0 or bool(np.any(tensions == 0.0))
+        slack = tension == 0.0 or bool((tensions == 0.0).any())
         tip_tension = float(tensions[-1]) if tensions.size else tension
         return SampleResult(cost, slack, reeled, steps, tip_tension)
+
+    def _quadrature_weights(self, h: float, steps: int) -> np.ndarray:
+        """Weights of the cost quadrature on the recorded nodes (as the reference builds them),
+        kept for the last (h, steps): a run of samples of one length reuses them."""
+        if self._weights_key != (h, steps):
+            if self.integrator == "rk4":
+                weights = np.tile(np.array([1.0, 2.0, 2.0, 1.0]) * (h / 6.0), steps)
+            else:
+                weights = np.full(steps + 1, h)
+                weights[[0, -1]] = 0.5 * h
+            self._weights_key, self._weights = (h, steps), weights
+        return self._weights
+
+    def _integrate_compiled(self, tension: float, h: float, steps: int, record: bool):
+        """Run the compiled loop, then book the beads it reeled in as :meth:`_capture` does.
+
+        Returns the subsatellite's rigid-equivalent states at the quadrature nodes, rows
+        (theta, theta', Lambda, Lambda') (None unless ``record``), and the beads reeled.
+        """
+        p, v, reeled, rigid = kernels.integrate(
+            self._p,
+            self._v,
+            self.masses,
+            self.dim,
+            tension,
+            h,
+            steps,
+            self.integrator == "rk4",
+            self.gravity == "hill",
+            record,
+            self._kernel_constants,
+        )
+        if reeled:
+            for mass in self.masses[:reeled]:
+                self.reeled_mass += float(mass)
+            self._set_beads(self.masses[reeled:].copy())
+        self._p, self._v = p, v
+        return (rigid if record else None), reeled
 
     def _record_tip(self, tips, row: int, p: np.ndarray, v: np.ndarray) -> None:
         """Store the subsatellite's packed entries (xy, z; in-plane both are xy)."""

@@ -34,7 +34,10 @@ lint: $(STAMP)
 	$(BIN)/ruff check tether_env controllers agents scripts tests
 	$(BIN)/ruff format --check tether_env controllers agents scripts tests
 
+# The kernel tests run twice: compiled, and with NUMBA_DISABLE_JIT=1 so that the kernels' Python
+# source itself is checked against the numpy reference (and covered).
 test: lint
+	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q tests/test_kernels_*.py
 	$(BIN)/python -m pytest -q
 
 # The results pages under docs/results/ and the README's headline table are written here, by the

@@ -13,7 +13,6 @@ from controllers.f15 import (
     ExcitationSAS,
     F15EstimationModel,
     FilterRun,
-    euler_angles,
     fly,
     run_filter,
     summarise_runs,
@@ -22,7 +21,11 @@ from controllers.f15 import (
 )
 from controllers.numdiff import jacobian
 from tether_env.envs.f15_fault import F15FaultEnv
-from tether_env.physics.f15 import euler_from_quaternion, quaternion_from_euler
+from tether_env.physics.f15 import (
+    euler_from_quaternion,
+    euler_from_quaternion_analytic,
+    quaternion_from_euler,
+)
 
 _DEG = np.pi / 180.0
 
@@ -43,7 +46,7 @@ def test_euler_coordinates_round_trip_and_agree_with_the_plant():
     rng = np.random.default_rng(0)
     angles = rng.uniform([-1.2, -1.2, -3.0], [1.2, 1.2, 3.0], size=(50, 3))
     quat = quaternion_from_euler(*angles.T)
-    ours = np.column_stack(euler_angles(quat))
+    ours = np.column_stack(euler_from_quaternion_analytic(quat))
     np.testing.assert_allclose(ours, angles, atol=1e-12)
     np.testing.assert_allclose(ours, np.column_stack(euler_from_quaternion(quat)), atol=1e-12)
     x = np.zeros((50, 19))
@@ -59,7 +62,7 @@ def test_euler_conversion_is_complex_step_exact_even_off_the_unit_sphere():
     quat = 1.3 * quaternion_from_euler(0.3, -0.2, 0.5)[None]
 
     def fun(q):
-        return np.column_stack(euler_angles(q))
+        return np.column_stack(euler_from_quaternion_analytic(q))
 
     complex_step = jacobian(fun, quat, method="complex")
     central = jacobian(fun, quat, method="central")

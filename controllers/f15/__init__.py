@@ -23,7 +23,6 @@ from controllers.f15.estimation import (
     N_FILTER_STATE,
     PARAMETER_INDEX,
     F15EstimationModel,
-    euler_angles,
     to_filter_state,
     to_plant_state,
 )
@@ -65,7 +64,6 @@ __all__ = [
     "PrivilegedObservation",
     "TrimLQRPolicy",
     "episode_metrics",
-    "euler_angles",
     "euler_state_derivative",
     "fault_onset",
     "fly",

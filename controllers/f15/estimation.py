@@ -33,6 +33,7 @@ from tether_env.envs.f15_fault import action_to_command
 from tether_env.physics.f15 import (
     PARAMETER_NAMES,
     F15Plant,
+    euler_from_quaternion_analytic,
     quaternion_from_euler,
 )
 from tether_env.physics.f15_sensors import sensor_truth
@@ -45,7 +46,6 @@ __all__ = [
     "FILTER_KINDS",
     "FILTER_STATE_NAMES",
     "F15EstimationModel",
-    "euler_angles",
     "to_filter_state",
     "to_plant_state",
 ]
@@ -83,26 +83,10 @@ _INITIAL_STD = np.array(
 _INITIAL_PARAMETER_STD = np.array([0.02, 0.02, 0.05 * _DEG, 0.05 * _DEG])
 
 
-def _half_angle_atan2(y, x):
-    """atan2(y, x) as 2 atan(y / (r + x)): analytic (complex step) away from x <= 0, y = 0."""
-    return 2.0 * np.arctan(y / (np.sqrt(x * x + y * y) + x))
-
-
-def euler_angles(quat):
-    """Roll, pitch, yaw of quaternions (K, 4), complex-step safe; the quaternion is normalised
-    with a complex-analytic norm so that its derivative survives."""
-    quat = quat / np.sqrt(np.sum(quat * quat, axis=-1, keepdims=True))
-    q0, q1, q2, q3 = np.moveaxis(quat, -1, 0)
-    roll = _half_angle_atan2(2 * (q0 * q1 + q2 * q3), 1 - 2 * (q1 * q1 + q2 * q2))
-    pitch = np.arcsin(2 * (q0 * q2 - q3 * q1))
-    yaw = _half_angle_atan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2 * q2 + q3 * q3))
-    return roll, pitch, yaw
-
-
 def to_filter_state(x):
     """Plant states (K, 19) to filter states (K, 16)."""
     x = np.atleast_2d(x)
-    roll, pitch, yaw = euler_angles(x[:, 6:10])
+    roll, pitch, yaw = euler_from_quaternion_analytic(x[:, 6:10])
     return np.column_stack([x[:, 2], x[:, 3:6], roll, pitch, yaw, x[:, 10:19]])
 
 

@@ -18,10 +18,9 @@ from controllers.f15.estimation import (
     N_AUGMENTED,
     N_FILTER_STATE,
     F15EstimationModel,
-    euler_angles,
 )
 from tether_env.envs.f15_fault import action_to_command, command_to_action
-from tether_env.physics.f15 import SURFACE_NAMES, F15Plant
+from tether_env.physics.f15 import SURFACE_NAMES, F15Plant, euler_from_quaternion_analytic
 from tether_env.physics.f15_sensors import sensor_layout
 
 __all__ = [
@@ -79,7 +78,9 @@ class ExcitationSAS:
     def __init__(self, plant: F15Plant, trim, sensors: Sequence, dt: float = 0.02):
         self.plant, self.trim, self.dt = plant, trim, float(dt)
         self._slices = sensor_layout(sensors)
-        _, self._pitch_trim, _ = (float(a[0]) for a in euler_angles(trim.x[None, 6:10]))
+        _, self._pitch_trim, _ = (
+            float(a[0]) for a in euler_from_quaternion_analytic(trim.x[None, 6:10])
+        )
         self.time = 0.0
 
     def doublets(self, t: float) -> tuple[float, float]:

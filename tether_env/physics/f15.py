@@ -70,6 +70,7 @@ __all__ = [
     "FlightModes",
     "TrimResult",
     "euler_from_quaternion",
+    "euler_from_quaternion_analytic",
     "flight_modes",
     "quaternion_from_euler",
 ]
@@ -227,6 +228,25 @@ def euler_from_quaternion(quat):
     roll = np.arctan2(2 * (q0 * q1 + q2 * q3), 1 - 2 * (q1**2 + q2**2))
     pitch = np.arcsin(np.clip(2 * (q0 * q2 - q3 * q1), -1.0, 1.0))
     yaw = np.arctan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2**2 + q3**2))
+    return roll, pitch, yaw
+
+
+def _half_angle_atan2(y, x):
+    """atan2(y, x) as 2 atan(y / (r + x)): analytic (complex step) away from x <= 0, y = 0."""
+    return 2.0 * np.arctan(y / (np.sqrt(x * x + y * y) + x))
+
+
+def euler_from_quaternion_analytic(quat):
+    """Roll, pitch, yaw of quaternions (..., 4) as :func:`euler_from_quaternion`, in forms that
+    are analytic inside the flight envelope (|roll| < 180°, |pitch| < 90°, |yaw| < 180°), so that
+    a complex step through them keeps its derivative (the filters' Jacobians); the quaternion is
+    normalised with a complex-analytic norm. :func:`euler_from_quaternion` is the real-valued
+    form (any attitude, pitch clipped to its range) used for reporting and the environment."""
+    quat = quat / np.sqrt(np.sum(quat * quat, axis=-1, keepdims=True))
+    q0, q1, q2, q3 = np.moveaxis(quat, -1, 0)
+    roll = _half_angle_atan2(2 * (q0 * q1 + q2 * q3), 1 - 2 * (q1 * q1 + q2 * q2))
+    pitch = np.arcsin(2 * (q0 * q2 - q3 * q1))
+    yaw = _half_angle_atan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2 * q2 + q3 * q3))
     return roll, pitch, yaw
 
 

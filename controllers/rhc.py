@@ -7,14 +7,24 @@ shifted by one sample), and applies the converged control at the current time (W
 """
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from controllers.evaluation import Diagnostics
 from controllers.pseudospectral import OCPResult, OptimalControlProblem, solve_ocp
 
-__all__ = ["DecisionLog", "RecedingHorizonPolicy"]
+__all__ = ["DecisionLog", "PersistentFallbackWarning", "RecedingHorizonPolicy"]
+
+DEFAULT_FALLBACK_WARNING_AFTER = 5
+"""Consecutive failed solves after which :class:`RecedingHorizonPolicy` warns (once per
+episode): a run that long means the controller is no longer controlling."""
+
+
+class PersistentFallbackWarning(RuntimeWarning):
+    """A receding-horizon policy's solves keep failing: it is applying fallbacks, not plans."""
 
 
 @dataclass
@@ -29,6 +39,8 @@ class DecisionLog:
     iterations: list = field(default_factory=list)
     status: list = field(default_factory=list)
     applied: list = field(default_factory=list)
+    fallback_warnings: int = 0
+    """Episodes in which a :class:`PersistentFallbackWarning` was issued."""
 
     @property
     def failures(self) -> int:
@@ -47,6 +59,8 @@ class _SubEnvState:
         self.time = 0.0
         self.plan: OCPResult | None = None  # last successful solution
         self.pending: list = []  # (time it becomes available, plan or None)
+        self.consecutive_failures = 0
+        self.warned = False  # a PersistentFallbackWarning was issued in this episode
 
 
 class RecedingHorizonPolicy:
@@ -76,6 +90,28 @@ class RecedingHorizonPolicy:
         paper ignores it (0).
     time_unit_seconds : float
         Seconds of wall time per unit of problem time (needed by ``delay="measured"``).
+    fallback_warning_after : int
+        Warn (:class:`PersistentFallbackWarning`) when this many consecutive solves of one
+        sub-environment have failed, at most once per episode (default
+        :data:`DEFAULT_FALLBACK_WARNING_AFTER`, 5).
+
+    Observations
+    ------------
+    The observation is taken as the plant's state, in the units of the problem's dynamics:
+    it is the initial condition x0 of every solve. Do not put an observation normalisation
+    (e.g. ``gymnasium.wrappers.NormalizeObservation``) or any other transformation of the
+    state between the environment and this policy: the solves then start from a state the
+    model does not describe, fail or steer the wrong plant, and the policy falls back.
+
+    Errors and fallbacks
+    --------------------
+    Invalid settings raise ValueError at construction; an observation that is not finite or
+    does not match the problem's state raises ValueError at ``predict``. A failed solve is not
+    an error: the decision falls back to the last successful plan at the current time, else
+    to u_d, and ``logs`` records it (:attr:`DecisionLog.fallbacks`). After
+    ``fallback_warning_after`` consecutive failed solves the policy issues one
+    :class:`PersistentFallbackWarning` for that sub-environment and episode and counts it in
+    :attr:`DecisionLog.fallback_warnings` (:attr:`fallback_warnings` sums them).
 
     Attributes
     ----------
@@ -100,9 +136,24 @@ class RecedingHorizonPolicy:
         max_tail_ratio: float = 0.25,
         delay: float | str = 0.0,
         time_unit_seconds: float | None = None,
+        fallback_warning_after: int = DEFAULT_FALLBACK_WARNING_AFTER,
     ):
-        if not control_dt > 0:
+        if not callable(problem):  # an OptimalControlProblem is not callable, a factory is
+            if not isinstance(problem, OptimalControlProblem):
+                raise TypeError(
+                    "problem must be an OptimalControlProblem or a factory "
+                    f"problem(observation, time), got {type(problem).__name__}"
+                )
+        if not callable(to_action):
+            raise TypeError(f"to_action must be callable, got {type(to_action).__name__}")
+        if not (isinstance(control_dt, int | float | np.number) and control_dt > 0):
             raise ValueError(f"control_dt must be > 0, got {control_dt!r}")
+        if not (
+            isinstance(fallback_warning_after, int | np.integer) and fallback_warning_after >= 1
+        ):
+            raise ValueError(
+                f"fallback_warning_after must be an integer >= 1, got {fallback_warning_after!r}"
+            )
         if delay == "measured":
             if not (time_unit_seconds and time_unit_seconds > 0):
                 raise ValueError('delay="measured" needs time_unit_seconds > 0')
@@ -123,29 +174,19 @@ class RecedingHorizonPolicy:
         )
         self.delay = delay
         self.time_unit_seconds = time_unit_seconds
+        self.fallback_warning_after = int(fallback_warning_after)
         self._subenvs: list[_SubEnvState] = []
         self.logs: list[DecisionLog] = []
 
-    @classmethod
-    def for_tether(cls, env, *, horizon: float = 2.0, **options):
-        """The paper's retrieval controller for a tether environment: its objective (Q, R,
-        S_f, x_f, u_d), sample and action map, the rigid-rod prior model, horizon T = 2."""
-        from controllers.tether_problems import retrieval_problem
+    @property
+    def fallback_warnings(self) -> int:
+        """:class:`PersistentFallbackWarning` issued so far, over sub-environments and episodes."""
+        return sum(log.fallback_warnings for log in self.logs)
 
-        task = env.unwrapped
-        problem = retrieval_problem(
-            horizon=horizon,
-            Q=task.Q,
-            R=task.R,
-            S_f=task.S_f,
-            x_target=task.x_target,
-            u_desired=task.u_desired,
-        )
-        return cls(
-            problem,
-            control_dt=task.control_dt,
-            to_action=task.tension_to_action,
-            **options,
+    def diagnostics(self) -> Diagnostics:
+        """Failed solves and fallbacks over every sub-environment and episode so far."""
+        return Diagnostics(
+            sum(log.failures for log in self.logs), sum(log.fallbacks for log in self.logs)
         )
 
     def _problem_at(self, observation, time_now):
@@ -167,7 +208,13 @@ class RecedingHorizonPolicy:
     def _step(self, sub: _SubEnvState, log: DecisionLog, observation):
         """One decision for one sub-environment: the control to apply now."""
         problem = self._problem_at(observation, sub.time)
+        if observation.shape != (problem.n_states,):
+            raise ValueError(
+                f"observation must be the plant state of shape ({problem.n_states},) (one row "
+                f"per sub-environment), got a row of shape {observation.shape}"
+            )
         plan, latency = self._solve(problem, sub, log, observation)
+        self._count_failure(sub, log, plan is None)
         sub.pending.append((sub.time + self._delay_of(latency), plan))
         while sub.pending and sub.pending[0][0] <= sub.time + 1e-12:
             _, ready = sub.pending.pop(0)
@@ -182,13 +229,36 @@ class RecedingHorizonPolicy:
         log.applied.append("u_d" if plan is None else "waiting")
         return np.asarray(problem.u_desired(np.array([sub.time])), dtype=float)[0]
 
+    def _count_failure(self, sub: _SubEnvState, log: DecisionLog, failed: bool) -> None:
+        """Track consecutive failed solves; warn once per episode past the threshold."""
+        sub.consecutive_failures = sub.consecutive_failures + 1 if failed else 0
+        if sub.warned or sub.consecutive_failures < self.fallback_warning_after:
+            return
+        sub.warned = True
+        log.fallback_warnings += 1
+        last = log.status[-1]
+        warnings.warn(
+            f"RecedingHorizonPolicy: {sub.consecutive_failures} consecutive solves failed "
+            f"(last status {last}) at t = {sub.time:.6g}; it is applying fallbacks (the previous "
+            "plan or u_d), not plans. Check that the observation is the plant's state in the "
+            "model's units (not normalised) and that the model fits the plant.",
+            PersistentFallbackWarning,
+            stacklevel=4,
+        )
+
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """Actions for a batch of observations (rows) or a single one; SB3's signature.
 
         ``episode_start[i]`` true resets sub-environment i: clock to zero, no warm start.
         ``state`` is returned unchanged (the warm starts are kept inside the policy).
         """
+        if isinstance(observation, str | bytes):
+            raise TypeError(f"observation must be numeric, got {observation!r}")
         obs = np.asarray(observation, dtype=float)
+        if obs.ndim not in (1, 2):
+            raise ValueError(
+                f"observation must be a state (n,) or a batch of states (k, n), got {obs.shape}"
+            )
         single = obs.ndim == 1
         rows = obs[None, :] if single else obs
         if not np.all(np.isfinite(rows)):

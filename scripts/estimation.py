@@ -1,7 +1,7 @@
 """F-15 fault estimation benchmark: the square-root filter against the EKF, UKF and FilterPy.
 
 Monte Carlo on ``tether_env/F15Fault-v0``: each seed is flown once with the excitation SAS
-(:class:`controllers.f15_estimation.ExcitationSAS`), and every filter runs on that same record
+(:class:`controllers.f15.ExcitationSAS`), and every filter runs on that same record
 (same seeds, same noise). The filters estimate the 16 flight states and the gain k and offset b
 of both stabilator halves (random walks in an augmented state).
 
@@ -80,7 +80,7 @@ def run_scenario(
 
     FilterPy's UKF runs on the first ``filterpy_seeds`` seeds, on their first
     ``filterpy_steps`` steps (all when None)."""
-    from controllers.f15_estimation import (
+    from controllers.f15 import (
         FILTER_KINDS,
         ExcitationSAS,
         F15EstimationModel,
@@ -185,7 +185,7 @@ def plot(results, examples, directory):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from controllers.f15_estimation import N_FILTER_STATE
+    from controllers.f15 import N_FILTER_STATE
 
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
@@ -239,13 +239,33 @@ def plot(results, examples, directory):
     plt.close(fig)
 
 
+def _positive(kind):
+    """argparse ``type=``: a number of ``kind`` (int or float) > 0, else a usage error (rc 2)."""
+
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {text!r}") from None
+        if not (value > 0 and value < float("inf")):
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        return value
+
+    parse.__name__ = f"positive {kind.__name__}"
+    return parse
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--seeds", type=int, default=20, help="Monte Carlo runs (%(default)s)")
+    parser.add_argument(
+        "--seeds", type=_positive(int), default=20, help="Monte Carlo runs (%(default)s)"
+    )
     parser.add_argument("--first-seed", type=int, default=0, help="seeds are consecutive")
-    parser.add_argument("--episode-time", type=float, default=20.0, help="s (%(default)s)")
+    parser.add_argument(
+        "--episode-time", type=_positive(float), default=20.0, help="s (%(default)s)"
+    )
     parser.add_argument(
         "--scenarios", nargs="+", default=list(SCENARIOS), choices=sorted(SCENARIOS)
     )
@@ -253,7 +273,9 @@ def main(argv=None):
         "--filterpy-seeds", type=int, default=1, help="seeds FilterPy's UKF runs on (%(default)s)"
     )
     parser.add_argument(
-        "--filterpy-steps", type=int, help="steps of each FilterPy run (default: the episode)"
+        "--filterpy-steps",
+        type=_positive(int),
+        help="steps of each FilterPy run (default: the episode)",
     )
     parser.add_argument(
         "--onset", nargs=2, type=float, default=ONSET_S, help="fault onset range (s)"

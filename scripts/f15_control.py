@@ -8,12 +8,12 @@ same seeds:
    linear model with the SR-UKF's current fault estimate (horizon 1 s, N = 10, 50 Hz).
 3. ``oracle_rhc``: the same controller fed the true state and the true fault.
 
-(:mod:`controllers.f15_control`). Faults: ``locked`` (the left stabilator freezes where it is,
+(:mod:`controllers.f15.control`). Faults: ``locked`` (the left stabilator freezes where it is,
 the environment's default fault) and ``hard_over`` (it runs to +5°), at a time drawn uniformly
 in [8, 12] s. Reports per controller: the environment's tracking cost per step before and after
 the onset, the loss-of-control rate, the control effort (mean |a − a_trim|² per step), the
 recovery time (from onset until |roll| < 2°, |pitch error| < 1° and |altitude error| < 50 ft
-hold to the end; :mod:`controllers.f15_metrics`, shared with the head-to-head benchmark), and
+hold to the end; :mod:`controllers.f15.metrics`, shared with the head-to-head benchmark), and
 the latency of each decision (filter + controller) with the misses of the 20 ms deadline, plus
 the solver's own latency and its failures.
 """
@@ -26,12 +26,29 @@ from pathlib import Path
 import numpy as np
 
 from controllers.evaluation import TimedPolicy
-from controllers.f15_metrics import episode_metrics, fault_onset
+from controllers.f15 import episode_metrics, fault_onset
 from controllers.threads import pin_single_thread
 from tether_env.physics.f15 import euler_from_quaternion
 from tether_env.scenarios import F15_EPISODE_TIME_S as EPISODE_TIME_S
 from tether_env.scenarios import F15_FAULTS as FAULTS
 from tether_env.scenarios import F15_ONSET_S as ONSET_S
+
+
+def _positive(kind):
+    """argparse ``type=``: a number of ``kind`` (int or float) > 0, else a usage error (rc 2)."""
+
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {text!r}") from None
+        if not (value > 0 and value < float("inf")):
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        return value
+
+    parse.__name__ = f"positive {kind.__name__}"
+    return parse
+
 
 DEADLINE_S = 0.02
 CONTROLLERS = ("lqr", "adaptive_rhc", "oracle_rhc")
@@ -39,7 +56,7 @@ CONTROLLERS = ("lqr", "adaptive_rhc", "oracle_rhc")
 
 def make_controller(name, env):
     """(policy, environment to run it on, RHC or None, filter wrapper or None)."""
-    from controllers.f15_control import (
+    from controllers.f15 import (
         FaultAdaptiveRHC,
         LinearF15Model,
         PrivilegedObservation,
@@ -170,10 +187,10 @@ def main(argv=None):
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--seeds", type=int, default=10, help="episodes per controller")
+    parser.add_argument("--seeds", type=_positive(int), default=10, help="episodes per controller")
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument(
-        "--episode-time", type=float, default=EPISODE_TIME_S, help="s (%(default)s)"
+        "--episode-time", type=_positive(float), default=EPISODE_TIME_S, help="s (%(default)s)"
     )
     parser.add_argument("--faults", nargs="+", default=list(FAULTS), choices=list(FAULTS))
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)

@@ -18,6 +18,22 @@ import argparse
 from controllers.threads import pin_single_thread
 
 
+def _positive(kind):
+    """argparse ``type=``: a number of ``kind`` (int or float) > 0, else a usage error (rc 2)."""
+
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {text!r}") from None
+        if not (value > 0 and value < float("inf")):
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        return value
+
+    parse.__name__ = f"positive {kind.__name__}"
+    return parse
+
+
 def main(argv=None):
     from agents.training import ALGORITHMS, CONFIG_DIR, EVAL_SEEDS
 
@@ -31,7 +47,9 @@ def main(argv=None):
     parser.add_argument(
         "--seed", type=int, nargs="+", default=[0], help="training seed(s) (default: 0)"
     )
-    parser.add_argument("--timesteps", type=int, help="total steps (default: the config's)")
+    parser.add_argument(
+        "--timesteps", type=_positive(int), help="total steps (default: the config's)"
+    )
     parser.add_argument(
         "--config",
         help="hyperparameter YAML (default: agents/configs/ALGO.yml, with --filter "
@@ -47,10 +65,12 @@ def main(argv=None):
         help="run directory, or with several seeds the parent of seed<k>/ "
         "(default: runs/ALGO/ENV/seed<k>, with --filter runs/filter/ALGO/ENV/seed<k>)",
     )
-    parser.add_argument("--eval-freq", type=int, default=20_000, help="steps between evaluations")
+    parser.add_argument(
+        "--eval-freq", type=_positive(int), default=20_000, help="steps between evaluations"
+    )
     parser.add_argument(
         "--eval-episodes",
-        type=int,
+        type=_positive(int),
         default=5,
         help="evaluation seeds used (the first K of agents.training.EVAL_SEEDS)",
     )
@@ -58,7 +78,9 @@ def main(argv=None):
         "--backend", choices=("local", "ray"), default="local", help="for several seeds"
     )
     parser.add_argument("--address", help="address of an existing Ray cluster")
-    parser.add_argument("--workers", type=int, default=2, help="parallel seeds (local: <= 2)")
+    parser.add_argument(
+        "--workers", type=_positive(int), default=2, help="parallel seeds (local: <= 2)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     if not 1 <= args.eval_episodes <= len(EVAL_SEEDS):

@@ -30,7 +30,7 @@ are different faults on an aircraft with different causes.
 """
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -56,9 +56,19 @@ class Fault:
     duration : float, optional
         The fault clears after this long; None keeps it to the end of the episode.
     value : float, tuple or None
-        Magnitude, see the module table.
+        Magnitude, see the module table. ``partial_loss`` and ``loss_of_effectiveness`` take a
+        value in [0, 1] (the fraction lost, the effectiveness kept); ``sensor_noise`` a
+        standard deviation >= 0; ``wing_damage`` a pair; positions (``locked``,
+        ``hard_over``) are in the actuator's unit and, where the plant declares its travel
+        (:class:`FaultSchedule` ``actuator_limits``), must lie inside it.
     component : int, optional
         Sensor component affected (None: every component of the sensor).
+
+    Raises
+    ------
+    ValueError, TypeError
+        On an unknown kind, a missing or out-of-range value, or a bad onset or duration; the
+        message names the field.
     """
 
     kind: str
@@ -69,8 +79,16 @@ class Fault:
     component: int | None = None
 
     def __post_init__(self):
-        if self.kind not in ACTUATOR_FAULTS + PLANT_FAULTS + SENSOR_FAULTS:
-            raise ValueError(f"unknown fault kind {self.kind!r}")
+        if not (isinstance(self.kind, str) and self.kind in _KINDS):
+            raise ValueError(f"unknown fault kind {self.kind!r}; known: {list(_KINDS)}")
+        if not isinstance(self.target, str):
+            raise TypeError(f"fault target must be a name (str), got {self.target!r}")
+        if self.component is not None and not (
+            isinstance(self.component, int | np.integer) and self.component >= 0
+        ):
+            raise ValueError(
+                f"fault component must be an index >= 0 or None, got {self.component!r}"
+            )
         if (
             self.kind
             in (
@@ -85,16 +103,77 @@ class Fault:
             and self.value is None
         ):
             raise ValueError(f"fault {self.kind!r} needs a value")
-        if self.duration is not None and not self.duration > 0:
-            raise ValueError(f"duration must be > 0, got {self.duration}")
-        low, high = np.broadcast_to(np.asarray(self.onset, dtype=float), (2,))
+        if self.value is not None:
+            _check_value(self.kind, self.value)
+        if self.duration is not None and not (
+            _is_number(self.duration) and np.isfinite(self.duration) and self.duration > 0
+        ):
+            raise ValueError(f"fault duration must be a number > 0 or None, got {self.duration!r}")
+        onset = _numbers(self.onset, "fault onset")
+        if onset.shape not in ((), (2,)):
+            raise ValueError(
+                f"fault onset must be a time or a pair (low, high), got {self.onset!r}"
+            )
+        low, high = np.broadcast_to(onset, (2,))
         if not (np.isfinite(low) and np.isfinite(high) and 0 <= low <= high):
             raise ValueError(f"onset must be a time >= 0 or a pair low <= high, got {self.onset}")
 
     @classmethod
     def coerce(cls, spec) -> "Fault":
         """A Fault from a Fault or a dict of its fields."""
-        return spec if isinstance(spec, Fault) else cls(**spec)
+        if isinstance(spec, Fault):
+            return spec
+        if not isinstance(spec, Mapping):
+            raise TypeError(f"a fault must be a Fault or a dict of its fields, got {spec!r}")
+        unknown = sorted(set(spec) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(
+                f"unknown fault field(s) {unknown}; fields: {[f.name for f in fields(cls)]}"
+            )
+        return cls(**spec)
+
+
+_KINDS = ACTUATOR_FAULTS + PLANT_FAULTS + SENSOR_FAULTS
+_FRACTIONS = {
+    "partial_loss": "the fraction of the surface lost",
+    "loss_of_effectiveness": "the remaining effectiveness k",
+}
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+
+
+def _numbers(value, name: str) -> np.ndarray:
+    """``value`` as a float array; TypeError naming ``name`` if it is not numeric."""
+    if isinstance(value, str | bytes):
+        raise TypeError(f"{name} must be numeric, got {value!r}")
+    array = np.asarray(value)
+    if array.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must be numeric, got {value!r}")
+    return array.astype(float)
+
+
+def _check_value(kind: str, value) -> None:
+    """ValueError / TypeError unless ``value`` suits a fault of ``kind`` (see the table)."""
+    values = _numbers(value, f"{kind} value")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{kind} value must be finite, got {value!r}")
+    if kind == "wing_damage":
+        if values.shape != (2,):
+            raise ValueError(
+                f"wing_damage value must be a pair (lift-loss fraction, roll coefficient), "
+                f"got {value!r}"
+            )
+        return
+    if kind in ("sensor_bias", "sensor_drift"):
+        return  # one value or one per component
+    if values.ndim != 0:
+        raise ValueError(f"{kind} value must be a number, got {value!r}")
+    if kind in _FRACTIONS and not 0.0 <= float(values) <= 1.0:
+        raise ValueError(f"{kind} value ({_FRACTIONS[kind]}) must lie in [0, 1], got {value!r}")
+    if kind == "sensor_noise" and float(values) < 0.0:
+        raise ValueError(f"sensor_noise value (a standard deviation) must be >= 0, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -127,6 +206,11 @@ class FaultSchedule:
         Actuator names, in the order of the plant's k and b vectors.
     sensors : mapping of str to slice, optional
         Where each sensor's components sit in the measurement vector.
+    actuator_limits : mapping of str to (low, high), optional
+        Travel of the actuators: a ``locked`` or ``hard_over`` position outside it raises
+        ValueError (the plant would clamp it silently to the limit).
+    unit : str
+        Unit of the positions and limits, for the error messages ("rad" also shows degrees).
     """
 
     def __init__(
@@ -134,15 +218,23 @@ class FaultSchedule:
         faults: Sequence = (),
         actuators: Sequence[str] = (),
         sensors: Mapping[str, slice] | None = None,
+        actuator_limits: Mapping[str, tuple[float, float]] | None = None,
+        unit: str = "",
     ):
+        if isinstance(faults, Mapping | Fault | str):
+            raise TypeError(f"faults must be a sequence of Fault or dict, got {faults!r}")
         self.faults = tuple(Fault.coerce(f) for f in faults)
         self.actuators = tuple(actuators)
         self.sensors = dict(sensors or {})
+        limits = dict(actuator_limits or {})
         for fault in self.faults:
             if fault.kind in ACTUATOR_FAULTS and fault.target not in self.actuators:
                 raise ValueError(f"unknown actuator {fault.target!r}; have {self.actuators}")
             if fault.kind in SENSOR_FAULTS and fault.target not in self.sensors:
                 raise ValueError(f"unknown sensor {fault.target!r}; have {tuple(self.sensors)}")
+            positioned = fault.kind in ("locked", "hard_over") and fault.value is not None
+            if positioned and fault.target in limits:
+                _check_position(fault, limits[fault.target], unit)
         self._runtime = None
 
     def reset(self, seed_sequence: np.random.SeedSequence):
@@ -285,3 +377,19 @@ class FaultSchedule:
             }
             for f, r, a in zip(self.faults, self._runtime, active, strict=True)
         )
+
+
+def _check_position(fault: Fault, limits: tuple[float, float], unit: str) -> None:
+    """ValueError unless a locked / hard-over position lies inside the actuator's travel."""
+    low, high = (float(v) for v in limits)
+    position = float(fault.value)
+    if low <= position <= high:
+        return
+    travel = f"[{low:.4g}, {high:.4g}] {unit}".rstrip()
+    if unit == "rad":
+        travel += f" ({np.degrees(low):.1f} to {np.degrees(high):.1f} deg)"
+    raise ValueError(
+        f"{fault.kind} value {fault.value!r} {unit} for {fault.target!r} is outside its travel "
+        f"{travel}; positions are in {unit or 'the actuator unit'}, and the plant would clamp "
+        "it to the limit".replace("  ", " ")
+    )

@@ -5,6 +5,7 @@ whose rows are points, to (k, n) and (k, m). The filters call them once per step
 sigma point (or, for the EKF, with the points of a batched numerical Jacobian).
 """
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
@@ -33,8 +34,9 @@ _MISSING_POLICIES = ("raise", "skip")
 
 
 class FilterDivergence(ValueError):
-    """The filter cannot go on: its process or measurement model returned non-finite values at
-    its sigma points or estimate (a state the model cannot represent)."""
+    """The filter cannot go on: its process or measurement model (or, for the EKF, a Jacobian)
+    returned non-finite values at its sigma points or estimate (a state the model cannot
+    represent), or its estimate or covariance overflowed (an unstable model run too long)."""
 
 
 @dataclass
@@ -82,8 +84,18 @@ class FilterStats:
         )
 
 
+def _float_array(value: Any, name: str) -> np.ndarray:
+    """``np.array(value, dtype=float)``, with a TypeError naming ``name`` if it is not numeric."""
+    if isinstance(value, str | bytes):
+        raise TypeError(f"{name} must be numeric, got {type(value).__name__} {value!r}")
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise TypeError(f"{name} must be a numeric array, got {value!r} ({error})") from None
+
+
 def _vector(value: Any, name: str, size: int | None = None) -> np.ndarray:
-    array = np.array(value, dtype=float)
+    array = _float_array(value, name)
     if array.ndim != 1 or (size is not None and array.size != size):
         expected = "(n,)" if size is None else f"({size},)"
         raise ValueError(f"{name} must have shape {expected}, got {array.shape}")
@@ -125,6 +137,18 @@ class KalmanFilterBase(ABC):
         Before every prediction divide the marginal covariance of the states ``indices`` by
         ``lam`` (0 < lam <= 1), keeping their cross-covariances: recursive-least-squares
         forgetting, used for parameters appended to the state.
+
+    Errors and fallbacks
+    --------------------
+    Invalid arguments raise at construction (TypeError for a non-numeric array, ValueError for
+    a non-callable model, a wrong shape or a matrix that is not symmetric positive
+    semidefinite; the message names the argument). Model outputs are checked at every call:
+    a wrong shape (e.g. a model that is not batched over rows) raises ValueError with the
+    shapes expected and returned.
+    A run that cannot go on raises :class:`FilterDivergence`: non-finite model (or Jacobian)
+    values, or an estimate or covariance that is no longer finite (or, in square-root form,
+    whose square would overflow) after a predict or an update. Numerical repairs that let the
+    run go on are counted in :attr:`stats` (:class:`FilterStats`), never silent.
     """
 
     def __init__(
@@ -140,11 +164,14 @@ class KalmanFilterBase(ABC):
         missing: str = "raise",
         forgetting: tuple[Sequence[int], float] | None = None,
     ):
-        if not callable(fx):
-            raise ValueError("fx must be callable")
-        if not callable(hx):
-            raise ValueError("hx must be callable")
-        if missing not in _MISSING_POLICIES:
+        for name, model in (("fx", fx), ("hx", hx)):
+            if not callable(model):
+                raise ValueError(f"{name} must be callable, got {type(model).__name__}")
+        if residual_z is not None and not callable(residual_z):
+            raise ValueError(
+                f"residual_z must be callable or None, got {type(residual_z).__name__}"
+            )
+        if not (isinstance(missing, str) and missing in _MISSING_POLICIES):
             raise ValueError(f"missing must be one of {_MISSING_POLICIES}, got {missing!r}")
         self.fx = fx
         self.hx = hx
@@ -155,7 +182,7 @@ class KalmanFilterBase(ABC):
             raise ValueError("x0 must have at least one entry")
         self.dim_x = self._x.size
         self.Q = Q
-        R = np.asarray(R, dtype=float)
+        R = _float_array(R, "R")
         if R.ndim != 2:
             raise ValueError(f"R must be a square matrix, got shape {R.shape}")
         self.dim_z = R.shape[0]
@@ -210,7 +237,7 @@ class KalmanFilterBase(ABC):
     @staticmethod
     def _checked(value: np.ndarray, name: str, size: int) -> tuple[np.ndarray, np.ndarray]:
         """A validated symmetric PSD matrix and its lower-triangular factor."""
-        value = np.array(value, dtype=float)
+        value = _float_array(value, name)
         if value.shape != (size, size):
             raise ValueError(f"{name} must have shape ({size}, {size}), got {value.shape}")
         factor = psd_factor(value, name)
@@ -225,8 +252,17 @@ class KalmanFilterBase(ABC):
     def _check_forgetting(self, forgetting):
         if forgetting is None:
             return None
-        indices, lam = forgetting
-        indices = np.asarray(indices, dtype=int).ravel()
+        try:
+            indices, lam = forgetting
+            indices = np.asarray(indices).ravel()
+            lam = float(lam)
+        except (TypeError, ValueError):
+            raise TypeError(
+                f"forgetting must be a pair (indices, lam) or None, got {forgetting!r}"
+            ) from None
+        if indices.dtype.kind not in "iu" and indices.size:
+            raise TypeError(f"forgetting indices must be integers, got {indices}")
+        indices = indices.astype(int)
         if indices.size == 0 or indices.min() < 0 or indices.max() >= self.dim_x:
             raise ValueError(f"forgetting indices must lie in [0, {self.dim_x}), got {indices}")
         if not 0.0 < lam <= 1.0:
@@ -254,7 +290,7 @@ class KalmanFilterBase(ABC):
 
     def _measurement(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Validate z; return the rows to use and their indices (None when all rows are used)."""
-        z = np.asarray(z, dtype=float)
+        z = _float_array(z, "z")
         if z.shape != (self.dim_z,):
             raise ValueError(f"z must have shape ({self.dim_z},), got {z.shape}")
         if np.isfinite(z).all():
@@ -282,6 +318,7 @@ class KalmanFilterBase(ABC):
         if self._forgetting is not None:
             self._inflate(*self._forgetting)
         self._predict(u)
+        self._check_finite("predict")
         self.stats.predicts += 1
 
     def update(self, z: np.ndarray) -> None:
@@ -291,7 +328,23 @@ class KalmanFilterBase(ABC):
             self._skip_update()
             return
         self._update(z, rows)
+        self._check_finite("update")
         self.stats.updates += 1
+
+    def _check_finite(self, stage: str) -> None:
+        """FilterDivergence unless the estimate and the covariance are still representable."""
+        # A sum is non-finite when an entry is (NaN and inf propagate), and costs a fraction of
+        # an elementwise test.
+        if not (math.isfinite(self._x.sum()) and self._covariance_is_finite()):
+            raise FilterDivergence(
+                f"the estimate or its covariance overflowed or became NaN in {stage} "
+                f"(max |x| = {np.abs(self._x).max():.3g}); the model is unstable over this run "
+                "or the noise is inconsistent with it"
+            )
+
+    @abstractmethod
+    def _covariance_is_finite(self) -> bool:
+        """Whether the covariance (and, in square-root form, its square) is finite."""
 
     @abstractmethod
     def _predict(self, u: Any) -> None: ...
@@ -359,6 +412,9 @@ class CovarianceFormMixin:
 
     def _inflate(self, indices: np.ndarray, extra: float) -> None:
         self._P[np.ix_(indices, indices)] *= 1.0 + extra
+
+    def _covariance_is_finite(self) -> bool:
+        return math.isfinite(self._P.sum())
 
     def _gain_and_nis(self, P_zz: np.ndarray, P_xz: np.ndarray, innovation: np.ndarray):
         """Kᵀ = P_zz⁻¹ P_xzᵀ and the NIS, by Cholesky; pseudo-inverse (counted) if singular."""

@@ -5,7 +5,13 @@ from typing import Any
 
 import numpy as np
 
-from controllers.filters.base import CovarianceFormMixin, KalmanFilterBase, Model, symmetric
+from controllers.filters.base import (
+    CovarianceFormMixin,
+    FilterDivergence,
+    KalmanFilterBase,
+    Model,
+    symmetric,
+)
 from controllers.numdiff import jacobian
 
 __all__ = ["ExtendedKalmanFilter"]
@@ -33,6 +39,15 @@ class ExtendedKalmanFilter(CovarianceFormMixin, KalmanFilterBase):
         differences for the rest of the run if the model rejects complex input.
     **kwargs
         ``residual_z``, ``missing``, ``forgetting``.
+
+    Errors and fallbacks
+    --------------------
+    As :class:`~controllers.filters.base.KalmanFilterBase`, and: a Jacobian (analytic or
+    numerical) with NaN or inf entries raises
+    :class:`~controllers.filters.base.FilterDivergence` naming it (it would otherwise turn x
+    and P into NaN); the numerical Jacobians call ``fx`` / ``hx`` with all perturbed points in
+    one batch, and a model that does not return one row per point raises a ValueError with the
+    shapes expected and returned.
     """
 
     def __init__(
@@ -49,10 +64,14 @@ class ExtendedKalmanFilter(CovarianceFormMixin, KalmanFilterBase):
         **kwargs: Any,
     ):
         if jacobians is not None and (
-            len(jacobians) != 2 or not all(callable(j) for j in jacobians)
+            not isinstance(jacobians, tuple | list)
+            or len(jacobians) != 2
+            or not all(callable(j) for j in jacobians)
         ):
-            raise ValueError("jacobians must be a pair of callables (F(x, u), H(x))")
-        if jacobian_method not in _JACOBIAN_METHODS:
+            raise ValueError(
+                f"jacobians must be a pair of callables (F(x, u), H(x)), got {jacobians!r}"
+            )
+        if not (isinstance(jacobian_method, str) and jacobian_method in _JACOBIAN_METHODS):
             raise ValueError(
                 f"jacobian_method must be one of {_JACOBIAN_METHODS}, got {jacobian_method!r}"
             )
@@ -60,8 +79,20 @@ class ExtendedKalmanFilter(CovarianceFormMixin, KalmanFilterBase):
         self.jacobians = jacobians
         self._methods = {"fx": jacobian_method, "hx": jacobian_method}
 
-    def _numerical_jacobian(self, name: str, fun: Callable, x: np.ndarray) -> np.ndarray:
+    def _numerical_jacobian(self, name: str, model: Callable, x: np.ndarray) -> np.ndarray:
         method = self._methods[name]
+        width = self.dim_x if name == "fx" else self.dim_z
+
+        def fun(points):
+            values = model(points)
+            if np.shape(values) != (points.shape[0], width):
+                raise ValueError(
+                    f"{name} must map shape {points.shape} to {(points.shape[0], width)} (the "
+                    f"numerical Jacobian passes all perturbed points in one batch), returned "
+                    f"{np.shape(values)}"
+                )
+            return values
+
         if method == "auto":
             try:
                 result = jacobian(fun, x[None], method="complex")[0]
@@ -80,6 +111,8 @@ class ExtendedKalmanFilter(CovarianceFormMixin, KalmanFilterBase):
             raise ValueError(
                 f"the Jacobian of fx must have shape {(self.dim_x,) * 2}, got {F.shape}"
             )
+        if not np.isfinite(F).all():
+            raise FilterDivergence(f"the Jacobian of fx has NaN or inf entries at x = {x}")
         return F
 
     def _jacobian_h(self, x: np.ndarray) -> np.ndarray:
@@ -91,6 +124,8 @@ class ExtendedKalmanFilter(CovarianceFormMixin, KalmanFilterBase):
             raise ValueError(
                 f"the Jacobian of hx must have shape {(self.dim_z, self.dim_x)}, got {H.shape}"
             )
+        if not np.isfinite(H).all():
+            raise FilterDivergence(f"the Jacobian of hx has NaN or inf entries at x = {x}")
         return H
 
     def _predict(self, u: Any) -> None:

@@ -1,5 +1,6 @@
 """Square-root unscented (sigma-point) Kalman filter with a downdate-free measurement update."""
 
+import math
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,11 @@ class SquareRootUKF(SigmaPointFilterBase):
     kappa = 0; the default alpha = 1 gives W0c = 2) its column enters the QR like the others.
     A negative W0c needs a rank-1 Cholesky downdate; if that downdate fails the covariance is
     repaired (eigenvalues clipped) and ``stats.covariance_repairs`` counts it.
+
+    Errors and fallbacks: as :class:`~controllers.filters.base.KalmanFilterBase`. In particular
+    a factor S whose square S Sᵀ would overflow (an unstable model run long enough) raises
+    :class:`~controllers.filters.base.FilterDivergence`, where the covariance-form UKF meets an
+    infinite P.
 
     Parameters
     ----------
@@ -89,6 +95,12 @@ class SquareRootUKF(SigmaPointFilterBase):
 
     def _covariance(self) -> np.ndarray:
         return self._S @ self._S.T
+
+    def _covariance_is_finite(self) -> bool:
+        # trace(P) = |S|_F^2 bounds every entry of P = S Sᵀ (|P_ij| <= sqrt(P_ii P_jj)): it is
+        # finite exactly when P could be formed without overflow (to a factor n), the point
+        # where the covariance-form filters meet an infinite P. NaN propagates too.
+        return math.isfinite(np.vdot(self._S, self._S))
 
     @property
     def innovation_cov(self) -> np.ndarray:

@@ -10,6 +10,7 @@ which is what a cost integral of nodal values needs for every alpha, beta (the J
 Gauss-Lobatto weights would integrate the integrand times (1-s)^alpha (1+s)^beta instead).
 """
 
+import numbers
 from functools import lru_cache
 
 import numpy as np
@@ -25,9 +26,21 @@ __all__ = [
 ]
 
 
+MAX_DEGREE = 1000
+"""Largest polynomial degree accepted: far beyond any use (the solver's dense system grows as
+the square of it), low enough that a mistyped degree fails with a message, not a MemoryError."""
+
+
+def _is_real(value) -> bool:
+    return isinstance(value, numbers.Real | np.ndarray) and not isinstance(value, bool | np.bool_)
+
+
 def _check_degree_and_parameters(degree, alpha, beta):
-    if int(degree) != degree or degree < 2:
-        raise ValueError(f"degree must be an integer >= 2, got {degree!r}")
+    for name, value in (("degree", degree), ("alpha", alpha), ("beta", beta)):
+        if not (_is_real(value) and np.ndim(value) == 0 and np.asarray(value).dtype.kind in "iuf"):
+            raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
+    if not np.isfinite(degree) or int(degree) != degree or not 2 <= degree <= MAX_DEGREE:
+        raise ValueError(f"degree must be an integer in [2, {MAX_DEGREE}], got {degree!r}")
     for name, value in (("alpha", alpha), ("beta", beta)):
         if not np.isfinite(value) or value <= -1.0:
             raise ValueError(f"{name} must be a finite number > -1, got {value!r}")
@@ -49,7 +62,17 @@ def _cached_nodes(degree, alpha, beta):
 def jgl_nodes(degree: int, alpha: float = 0.0, beta: float = 0.0) -> np.ndarray:
     """The ``degree + 1`` Jacobi-Gauss-Lobatto nodes in ascending order, from -1 to 1."""
     _check_degree_and_parameters(degree, alpha, beta)
-    return _cached_nodes(int(degree), float(alpha), float(beta))
+    try:
+        with np.errstate(all="ignore"):  # extreme parameters are reported just below
+            nodes = _cached_nodes(int(degree), float(alpha), float(beta))
+    except (ValueError, np.linalg.LinAlgError):  # scipy's eigensolver on non-finite data
+        nodes = np.array([np.nan])
+    if not (np.all(np.isfinite(nodes)) and np.all(np.diff(nodes) > 0)):
+        raise ValueError(
+            f"alpha = {alpha!r}, beta = {beta!r} give degenerate nodes at degree {degree} (not "
+            "finite or not distinct); use moderate Jacobi parameters"
+        )
+    return nodes
 
 
 def barycentric_weights(nodes: np.ndarray) -> np.ndarray:

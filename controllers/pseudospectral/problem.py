@@ -5,6 +5,7 @@ J = 1/2 (M_f x(t+T) - psi)^T S_f (M_f x(t+T) - psi)
 subject to  x' = f(x, u, tau),  x(t) = x0.
 """
 
+import numbers
 from collections.abc import Callable
 
 import numpy as np
@@ -14,11 +15,60 @@ from controllers.numdiff import jacobian
 __all__ = ["OptimalControlProblem"]
 
 
+def real_scalar(name: str, value) -> float:
+    """``value`` as a float; TypeError naming ``name`` unless it is a real number (not a bool)."""
+    is_real = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+    if not is_real and not (
+        isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf"
+    ):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
+    return float(value)
+
+
+def integer_at_least(name: str, value, minimum: int) -> int:
+    """``value`` as an int >= minimum (integral floats accepted); TypeError / ValueError naming
+    ``name`` otherwise."""
+    number = real_scalar(name, value)
+    if not (np.isfinite(number) and number == int(number) and number >= minimum):
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(number)
+
+
+def float_array(name: str, value, **kwargs) -> np.ndarray:
+    """``np.array(value, dtype=float)``; TypeError naming ``name`` if it is not numeric."""
+    if isinstance(value, str | bytes):
+        raise TypeError(f"{name} must be numeric, got {type(value).__name__} {value!r}")
+    try:
+        return np.array(value, dtype=float, **kwargs)
+    except (TypeError, ValueError) as error:
+        raise TypeError(f"{name} must be a numeric array, got {value!r} ({error})") from None
+
+
+def checked_output(name: str, value, shape: tuple, called_with: str) -> np.ndarray:
+    """A user callback's return value, checked once: a real array of ``shape``.
+
+    The message says what was expected and what came back; ``called_with`` describes the
+    arguments the callback received.
+    """
+    array = np.asarray(value)
+    if array.dtype.kind not in "biuf":
+        raise TypeError(
+            f"{name} must return a real array of shape {shape} when called with {called_with}, "
+            f"returned dtype {array.dtype}"
+        )
+    if array.shape != shape:
+        raise ValueError(
+            f"{name} must return an array of shape {shape} when called with {called_with}, "
+            f"returned shape {array.shape} (are the callbacks batched over the rows?)"
+        )
+    return array
+
+
 def _finite_matrix(name, value, shape):
     if np.ndim(value) == 0 and shape[0] == shape[1]:  # a scalar weight: that times the identity
-        matrix = float(value) * np.eye(shape[0])
+        matrix = real_scalar(name, value) * np.eye(shape[0])
     else:
-        matrix = np.array(value, dtype=float, ndmin=2)
+        matrix = float_array(name, value, ndmin=2)
     if matrix.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {np.shape(value)}")
     if not np.all(np.isfinite(matrix)):
@@ -46,7 +96,7 @@ def _reference(name, value, size):
     elif callable(value):
         return value
     else:
-        constant = np.array(value, dtype=float).reshape(-1)
+        constant = float_array(name, value).reshape(-1)
         if constant.shape != (size,):
             raise ValueError(
                 f"{name} must have shape ({size},) or be callable, got {np.shape(value)}"
@@ -91,6 +141,18 @@ class OptimalControlProblem:
         ``lagrangian_hessian(x, u, t, lam) -> (H_xx, H_xu, H_uu)``, the blocks of
         sum_i lam_i Hess f_i, used by Newton's method. When omitted it is computed numerically
         from the Jacobians (see :meth:`lagrangian_hessian`).
+
+    Errors and fallbacks
+    --------------------
+    Invalid data raise at construction: TypeError for an argument of the wrong type (a
+    non-callable model, a string weight), ValueError for a wrong shape, a non-finite entry or a
+    weight that is not (semi)definite; the message names the argument. The callbacks cannot
+    be checked before there is a trajectory to call them on, so :func:`solve_ocp` checks their
+    outputs once, on the first iteration of the first solve (:meth:`check_outputs`): a return
+    value of the wrong shape (e.g. dynamics that are not batched over rows) or dtype raises a
+    ValueError / TypeError saying what was expected and what came back. Later calls are not
+    checked (no cost per iteration). Non-finite values are not an error of the arguments:
+    the solve reports them as a failed :class:`OCPResult` (status 2).
     """
 
     def __init__(
@@ -112,18 +174,17 @@ class OptimalControlProblem:
         lagrangian_hessian: Callable | None = None,
     ):
         if not callable(dynamics):
-            raise ValueError("dynamics must be callable")
+            raise TypeError(f"dynamics must be callable, got {type(dynamics).__name__}")
         for name, value in (("jacobians", jacobians), ("lagrangian_hessian", lagrangian_hessian)):
             if value is not None and not callable(value):
-                raise ValueError(f"{name} must be callable or None")
-        for name, value in (("n_states", n_states), ("n_controls", n_controls)):
-            if int(value) != value or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        n, m = int(n_states), int(n_controls)
+                raise TypeError(f"{name} must be callable or None, got {type(value).__name__}")
+        n = integer_at_least("n_states", n_states, 1)
+        m = integer_at_least("n_controls", n_controls, 1)
+        horizon = real_scalar("horizon", horizon)
         if not (np.isfinite(horizon) and horizon > 0):
             raise ValueError(f"horizon must be a finite number > 0, got {horizon!r}")
         self.dynamics = dynamics
-        self.n_states, self.n_controls, self.horizon = n, m, float(horizon)
+        self.n_states, self.n_controls, self.horizon = n, m, horizon
         self.Q = _finite_matrix("Q", Q, (n, n))
         _symmetric_psd("Q", self.Q)
         self.R = _finite_matrix("R", R, (m, m))
@@ -136,11 +197,16 @@ class OptimalControlProblem:
         running = np.block([[self.Q, self.cross_weight], [self.cross_weight.T, self.R]])
         _symmetric_psd("[[Q, cross_weight], [cross_weight^T, R]]", running)
         self.terminal_map = (
-            np.eye(n) if terminal_map is None else np.array(terminal_map, dtype=float, ndmin=2)
+            np.eye(n)
+            if terminal_map is None
+            else float_array("terminal_map", terminal_map, ndmin=2)
         )
         p = self.terminal_map.shape[0]
-        if self.terminal_map.shape != (p, n) or p > n:
-            raise ValueError(f"terminal_map must have shape (p, {n}) with p <= {n}")
+        if self.terminal_map.ndim != 2 or self.terminal_map.shape != (p, n) or p > n:
+            raise ValueError(
+                f"terminal_map must have shape (p, {n}) with p <= {n}, "
+                f"got {self.terminal_map.shape}"
+            )
         if not np.all(np.isfinite(self.terminal_map)):
             raise ValueError("terminal_map contains NaN or inf")
         self.terminal_weight = (
@@ -149,33 +215,80 @@ class OptimalControlProblem:
             else _finite_matrix("terminal_weight", terminal_weight, (p, p))
         )
         _symmetric_psd("terminal_weight", self.terminal_weight)
-        target = np.zeros(p) if terminal_target is None else np.array(terminal_target, float)
+        target = (
+            np.zeros(p)
+            if terminal_target is None
+            else float_array("terminal_target", terminal_target)
+        )
         if target.shape != (p,) or not np.all(np.isfinite(target)):
-            raise ValueError(f"terminal_target must be a finite array of shape ({p},)")
+            raise ValueError(
+                f"terminal_target must be a finite array of shape ({p},), got shape {target.shape}"
+            )
         self.terminal_target = target
         self.x_desired = _reference("x_desired", x_desired, n)
         self.u_desired = _reference("u_desired", u_desired, m)
         self._jacobians = jacobians
         self._lagrangian_hessian = lagrangian_hessian
+        # Which callbacks have passed the one-time check of their outputs (see check_outputs).
+        self._checked: set[str] = set()
 
     @property
     def has_analytic_jacobians(self) -> bool:
         return self._jacobians is not None
 
+    def check_outputs(self, name: str, x, u, t, lam=None):
+        """Evaluate callback ``name`` at rows (x, u, t) and check its output once.
+
+        ``name`` is "references" (x_desired(t), u_desired(t)), "dynamics", "jacobians" or
+        "lagrangian_hessian". Returns the callback's value, validated (shape and real dtype)
+        on the first call for this problem and passed through unchecked afterwards; numerical
+        derivatives are checked through the dynamics calls they make (which must be batched:
+        they come with many more rows than the trajectory).
+        """
+        if name in self._checked:
+            return self._evaluate(name, x, u, t, lam)
+        k, n, m = len(t), self.n_states, self.n_controls
+        rows = self._rows_message(k)
+        if name == "references":
+            values = (
+                checked_output("x_desired", self.x_desired(t), (k, n), f"t ({k},)"),
+                checked_output("u_desired", self.u_desired(t), (k, m), f"t ({k},)"),
+            )
+            for label, value in zip(("x_desired", "u_desired"), values, strict=True):
+                if not np.isfinite(value).all():
+                    raise ValueError(f"{label} returned NaN or inf at t = {t}")
+        elif name == "dynamics":
+            values = checked_output("dynamics", self.dynamics(x, u, t), (k, n), rows)
+        else:
+            values = self._evaluate(name, x, u, t, lam, check=True)
+            shapes = {
+                "jacobians": ((k, n, n), (k, n, m)),
+                "lagrangian_hessian": ((k, n, n), (k, n, m), (k, m, m)),
+            }[name]
+            if not isinstance(values, tuple | list) or len(values) != len(shapes):
+                raise TypeError(
+                    f"{name} must return a tuple of {len(shapes)} arrays of shapes {shapes} "
+                    f"when called with {rows}, returned {type(values).__name__}"
+                )
+            values = tuple(
+                checked_output(f"{name}[{i}]", v, shape, rows)
+                for i, (v, shape) in enumerate(zip(values, shapes, strict=True))
+            )
+        self._checked.add(name)
+        return values
+
+    def _evaluate(self, name, x, u, t, lam, check=False):
+        if name == "references":
+            return self.x_desired(t), self.u_desired(t)
+        if name == "dynamics":
+            return self.dynamics(x, u, t)
+        if name == "jacobians":
+            return self._jacobians_at(x, u, t, check)
+        return self._lagrangian_hessian_at(x, u, t, lam, check)
+
     def jacobians(self, x, u, t):
         """(A, B) at every row: analytic when given, numerical otherwise."""
-        if self._jacobians is not None:
-            return self._jacobians(x, u, t)
-        n = self.n_states
-        stacked = np.concatenate([x, u], axis=1)
-        k = x.shape[0]
-
-        def rhs(z):
-            copies = z.shape[0] // k
-            return self.dynamics(z[:, :n], z[:, n:], np.tile(t, copies))
-
-        jac = jacobian(rhs, stacked)
-        return jac[:, :, :n], jac[:, :, n:]
+        return self._jacobians_at(x, u, t, check=False)
 
     def lagrangian_hessian(self, x, u, t, lam):
         """Blocks of sum_i lam_i Hess f_i: (H_xx, H_xu, H_uu) of shapes (K,n,n), (K,n,m), (K,m,m).
@@ -184,14 +297,52 @@ class OptimalControlProblem:
         with analytic Jacobians the outer derivative is a complex step (exact), otherwise the
         inner Jacobian already is one, so the outer one takes central differences.
         """
+        return self._lagrangian_hessian_at(x, u, t, lam, check=False)
+
+    def _rows_message(self, rows):
+        return f"x ({rows}, {self.n_states}), u ({rows}, {self.n_controls}), t ({rows},)"
+
+    def _jacobians_at(self, x, u, t, check):
+        """:meth:`jacobians`; with ``check``, the batched calls inside are checked too."""
+        if self._jacobians is not None:
+            return self._jacobians(x, u, t)
+        n = self.n_states
+        stacked = np.concatenate([x, u], axis=1)
+        k = x.shape[0]
+
+        def rhs(z):
+            copies = z.shape[0] // k
+            value = self.dynamics(z[:, :n], z[:, n:], np.tile(t, copies))
+            if check and np.shape(value) != (z.shape[0], n):
+                rows = z.shape[0]
+                raise ValueError(
+                    f"dynamics must return an array of shape ({rows}, {n}) when called with "
+                    f"{self._rows_message(rows)} (the numerical Jacobians evaluate all "
+                    f"perturbed rows in one call), returned shape {np.shape(value)}"
+                )
+            return value
+
+        jac = jacobian(rhs, stacked)
+        return jac[:, :, :n], jac[:, :, n:]
+
+    def _lagrangian_hessian_at(self, x, u, t, lam, check):
+        """:meth:`lagrangian_hessian`; with ``check``, the batched calls inside are checked."""
         if self._lagrangian_hessian is not None:
             return self._lagrangian_hessian(x, u, t, lam)
-        n = self.n_states
+        n, m = self.n_states, self.n_controls
         k = x.shape[0]
 
         def gradient(z):
             copies = z.shape[0] // k
-            a, b = self.jacobians(z[:, :n], z[:, n:], np.tile(t, copies))
+            a, b = self._jacobians_at(z[:, :n], z[:, n:], np.tile(t, copies), check)
+            if check and (np.shape(a), np.shape(b)) != ((z.shape[0], n, n), (z.shape[0], n, m)):
+                rows = z.shape[0]
+                raise ValueError(
+                    f"jacobians must return arrays of shapes ({rows}, {n}, {n}) and "
+                    f"({rows}, {n}, {m}) when called with {self._rows_message(rows)} (the "
+                    f"numerical Hessian evaluates all perturbed rows in one call), returned "
+                    f"shapes {np.shape(a)} and {np.shape(b)}"
+                )
             lam_rows = np.tile(lam, (copies, 1))
             return np.concatenate(
                 [np.einsum("kij,ki->kj", a, lam_rows), np.einsum("kij,ki->kj", b, lam_rows)],

@@ -32,7 +32,12 @@ from controllers.pseudospectral.nodes import (
     jgl_nodes,
     quadrature_weights,
 )
-from controllers.pseudospectral.problem import OptimalControlProblem
+from controllers.pseudospectral.problem import (
+    OptimalControlProblem,
+    float_array,
+    integer_at_least,
+    real_scalar,
+)
 
 __all__ = ["OCPResult", "solve_ocp", "STATUS_MESSAGES"]
 
@@ -136,7 +141,13 @@ def _grid(degree, alpha, beta, horizon):
     nodes = jgl_nodes(degree, alpha, beta)
     diff = differentiation_matrix(nodes) * (2.0 / horizon)
     weights = quadrature_weights(nodes) * (horizon / 2.0)
-    to_legendre = np.linalg.inv(legendre.legvander(nodes, degree))
+    try:
+        to_legendre = np.linalg.inv(legendre.legvander(nodes, degree))
+    except np.linalg.LinAlgError:
+        raise ValueError(
+            f"alpha = {alpha!r}, beta = {beta!r} cluster the nodes so closely at degree {degree} "
+            "that they do not determine a polynomial; use moderate Jacobi parameters"
+        ) from None
     return _Grid(nodes, diff, weights, to_legendre, barycentric_weights(nodes))
 
 
@@ -145,42 +156,76 @@ def _condensed(degree, alpha, beta, horizon, n, pairs):
     return CondensedCollocation(_grid(degree, alpha, beta, horizon).diff, n, pairs)
 
 
-def _check_inputs(problem, x0, degree, alpha, beta, method, tol, max_iter, terminal_costate):
+def _check_inputs(problem, x0, t0, options):
+    """Validated (x0, t0); raises TypeError / ValueError naming the offending argument."""
     if not isinstance(problem, OptimalControlProblem):
-        raise ValueError("problem must be an OptimalControlProblem")
-    x0 = np.asarray(x0, dtype=float)
+        raise TypeError(f"problem must be an OptimalControlProblem, got {type(problem).__name__}")
+    x0 = float_array("x0", x0)
     if x0.shape != (problem.n_states,):
         raise ValueError(f"x0 must have shape ({problem.n_states},), got {x0.shape}")
     if not np.all(np.isfinite(x0)):
-        raise ValueError("x0 contains NaN or inf")
-    jgl_nodes(degree, alpha, beta)  # validates degree, alpha, beta
-    if method not in ("newton", "ql"):
-        raise ValueError(f"method must be 'newton' or 'ql', got {method!r}")
-    if not (np.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be > 0, got {tol!r}")
-    if int(max_iter) != max_iter or max_iter < 1:
-        raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
-    if terminal_costate not in ("exact", "paper"):
-        raise ValueError(f"terminal_costate must be 'exact' or 'paper', got {terminal_costate!r}")
-    return x0
+        raise ValueError(f"x0 contains NaN or inf: {x0}")
+    t0 = real_scalar("t0", t0)
+    if not np.isfinite(t0):
+        raise ValueError(f"t0 must be finite, got {t0!r}")
+    integer_at_least("degree", options["degree"], 2)
+    jgl_nodes(options["degree"], options["alpha"], options["beta"])  # validates alpha, beta
+    for name, choices in (("method", ("newton", "ql")), ("terminal_costate", ("exact", "paper"))):
+        if not (isinstance(options[name], str) and options[name] in choices):
+            raise ValueError(f"{name} must be one of {choices}, got {options[name]!r}")
+    for name in ("tol", "max_tail_ratio"):
+        value = real_scalar(name, options[name])
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {options[name]!r}")
+    integer_at_least("max_iter", options["max_iter"], 1)
+    return x0, t0
+
+
+def _guess_part(name, value, shape):
+    value = float_array(f"guess {name}", value)
+    try:
+        value = np.array(np.broadcast_to(value, shape))
+    except ValueError:
+        raise ValueError(
+            f"guess {name} must have shape {shape} (nodal values) or broadcast to it, "
+            f"got shape {value.shape}"
+        ) from None
+    if not np.all(np.isfinite(value)):
+        raise ValueError(f"guess {name} contains NaN or inf")
+    return value
 
 
 def _initial_guess(problem, guess, t, x_desired, u_desired):
     """Nodal (x, u, lam) from a guess: None, an OCPResult, or a (x, u[, lam]) tuple."""
-    k, n = len(t), problem.n_states
+    k, n, m = len(t), problem.n_states, problem.n_controls
+    shapes = ((k, n), (k, m), (k, n))
     if guess is None:
         return np.array(x_desired, dtype=float), np.array(u_desired, dtype=float), np.zeros((k, n))
     if isinstance(guess, OCPResult):
-        return guess.interpolate(t, costate=True)  # fresh arrays from the interpolation
+        found = (guess.x.shape[1:], guess.u.shape[1:])
+        if found != ((n,), (m,)):
+            raise ValueError(
+                f"guess is the OCPResult of another problem: it has {found[0]} states and "
+                f"{found[1]} controls per node, this problem ({n},) and ({m},)"
+            )
+        values = guess.interpolate(t, costate=True)  # fresh arrays from the interpolation
+        if not all(np.isfinite(v).all() for v in values):
+            raise ValueError(
+                f"guess is an OCPResult with NaN or inf values (status {guess.status}: "
+                f"{guess.message}); warm-start only from a successful result"
+            )
+        return values
+    if not isinstance(guess, tuple | list) or not 2 <= len(guess) <= 3:
+        raise TypeError(
+            "guess must be None, an OCPResult or a tuple (x, u[, lam]), "
+            f"got {type(guess).__name__}"
+            + (f" of length {len(guess)}" if isinstance(guess, tuple | list) else "")
+        )
     parts = list(guess) + [np.zeros((k, n))] * (3 - len(guess))
-    shapes = ((k, n), (k, problem.n_controls), (k, n))
-    out = []
-    for name, value, shape in zip(("x", "u", "lam"), parts, shapes, strict=True):
-        value = np.array(np.broadcast_to(np.asarray(value, dtype=float), shape))
-        if not np.all(np.isfinite(value)):
-            raise ValueError(f"guess {name} contains NaN or inf")
-        out.append(value)
-    return tuple(out)
+    return tuple(
+        _guess_part(name, value, shape)
+        for name, value, shape in zip(("x", "u", "lam"), parts, shapes, strict=True)
+    )
 
 
 def _running_cost(deviation, running_weight):
@@ -263,15 +308,36 @@ def solve_ocp(
     Returns
     -------
     OCPResult
+        A failed solve is a result, not an exception: ``success`` False with ``status`` and
+        ``message`` (:data:`STATUS_MESSAGES`), e.g. status 2 when the dynamics return NaN.
+
+    Raises
+    ------
+    TypeError, ValueError
+        Invalid arguments, as scipy does: a non-numeric or non-finite x0, t0 or guess, a
+        guess of the wrong shape or from another problem, a bad option; and, on the first
+        iteration of a problem's first solve, callbacks whose outputs have the wrong shape or
+        dtype (see :class:`OptimalControlProblem`). The message names the argument and says
+        what was expected and what came.
     """
-    x0 = _check_inputs(problem, x0, degree, alpha, beta, method, tol, max_iter, terminal_costate)
+    options = dict(
+        degree=degree,
+        alpha=alpha,
+        beta=beta,
+        method=method,
+        tol=tol,
+        max_iter=max_iter,
+        terminal_costate=terminal_costate,
+        max_tail_ratio=max_tail_ratio,
+    )
+    x0, t0 = _check_inputs(problem, x0, t0, options)
     n, m, horizon = problem.n_states, problem.n_controls, problem.horizon
     key = (int(degree), float(alpha), float(beta), horizon)
     grid = _grid(*key)
-    k = degree + 1
+    k = int(degree) + 1
     t = t0 + 0.5 * horizon * (grid.nodes + 1.0)
-    x_desired = np.asarray(problem.x_desired(t), dtype=float)
-    u_desired = np.asarray(problem.u_desired(t), dtype=float)
+    references = problem.check_outputs("references", None, None, t)
+    x_desired, u_desired = (np.asarray(v, dtype=float) for v in references)
     x, u, lam = _initial_guess(problem, guess, t, x_desired, u_desired)
     # A warm start also reuses the previous solve's LU factors (as a preconditioner only).
     linear_solver = guess.linear_solver if isinstance(guess, OCPResult) else ReusedLUSolver()
@@ -297,18 +363,20 @@ def solve_ocp(
     iterations = 0
     while iterations < max_iter:
         iterations += 1
-        f = problem.dynamics(x, u, t)
+        # The callbacks' outputs are checked on the first iteration of the problem's first
+        # solve (shape and dtype); after that these are plain calls.
+        f = problem.check_outputs("dynamics", x, u, t)
         if not np.isfinite(f).all():
             status = 2
             break
-        a, b = problem.jacobians(x, u, t)
+        a, b = problem.check_outputs("jacobians", x, u, t)
         if system is None or not system.layout.holds(a, b):
             layout = _condensed(*key, n, kinematic_pairs(a, b))
             system = layout.bind(terminal_block, terminal_rhs, x0)
         gradient = np.concatenate([x - x_desired, u - u_desired], axis=1) @ running_weight
         r_x, r_u = gradient[:, :n], gradient[:, n:]
         if method == "newton":
-            h_xx, h_xu, h_uu = problem.lagrangian_hessian(x, u, t, lam)
+            h_xx, h_xu, h_uu = problem.check_outputs("lagrangian_hessian", x, u, t, lam)
             g_xx, g_xu, g_uu = q + h_xx, cross + h_xu, r + h_uu
         # solved = G_uu^-1 [B^T, G_xu^T, r_u]; products = [B; G_xu] solved, node by node.
         stacked = np.concatenate(

@@ -8,6 +8,13 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from tether_env.envs.validation import (
+    ResetNeeded,
+    check_reset_options,
+    numeric_array,
+    positive_integer,
+    real_number,
+)
 from tether_env.faults import SENSOR_FAULTS, FaultSchedule
 from tether_env.physics.f15 import (
     SURFACE_NAMES,
@@ -84,6 +91,14 @@ def command_to_action(command, plant: F15Plant):
     return np.concatenate([scaled, 2.0 * c[..., 4:5] - 1.0], axis=-1)
 
 
+def _fault_schedule(faults, layout, surface_limits):
+    """The faults of one episode, validated: surfaces by name, positions (radians) inside each
+    surface's travel."""
+    return FaultSchedule(
+        faults, actuators=SURFACE_NAMES, sensors=layout, actuator_limits=surface_limits, unit="rad"
+    )
+
+
 def _schedule_value(schedule, t, default):
     """Piecewise-constant command: the value (deg) of the last breakpoint at or before t."""
     value = default
@@ -100,7 +115,7 @@ class _Episode:
         self.config = config
         self.bank, self.index = bank, index
         self.layout = sensor_layout(bank.sensors)
-        self.schedule = FaultSchedule(faults, actuators=SURFACE_NAMES, sensors=self.layout)
+        self.schedule = _fault_schedule(faults, self.layout, config["surface_limits"])
         self._next_event = 0.0
         self.corrupts_sensors = any(f.kind in SENSOR_FAULTS for f in self.schedule.faults)
 
@@ -255,11 +270,26 @@ class F15FaultEnv(gym.Env):
     breakpoints, piecewise constant; default the trim pitch and wings level), ``episode_time``,
     ``perturb``, ``crash_penalty`` (100), ``render_mode`` ("rgb_array" | "human").
 
+    Fault positions (``locked``, ``hard_over``) are deflections in radians and must lie inside
+    the surface's travel (stabilator -26°..+15°, aileron ±20°, rudder ±30°);
+    ``partial_loss`` / ``loss_of_effectiveness`` take a value in [0, 1] (see
+    :class:`tether_env.faults.Fault`).
+
     ``info`` holds, flagged in ``info["privileged"]``, the true state and the true fault
     (``k``, ``b`` of each surface, wing damage, each fault's onset and activity, reported from
     the first observation at or after the onset; the plant feels the fault from that time on),
     plus the command, sensor freshness/validity and the
     termination reason. The fault state is updated at each 50 Hz step; physics is RK4 at 100 Hz.
+
+    ## Errors and fallbacks
+
+    Invalid configuration raises at construction, naming the argument: ``episode_time`` must
+    be at least one step (0.02 s), a fault out of range (above) or on an unknown surface
+    raises ValueError instead of being clamped. An action that is not numeric raises
+    TypeError, one that does not have 4 entries or is not finite ValueError. An unknown
+    ``reset`` option (only ``faults`` exists) raises ValueError listing the valid ones.
+    ``step`` before ``reset`` or after the episode ended raises :class:`ResetNeeded`
+    (a RuntimeError).
 
     ## Version History
 
@@ -303,8 +333,18 @@ class F15FaultEnv(gym.Env):
                 f"no trim at {altitude_ft} ft, {airspeed_fps} ft/s: {self.trim.message}"
             )
         self.dt = 0.02
+        episode_time = real_number(episode_time, "episode_time", low=self.dt)
+        crash_penalty = real_number(crash_penalty, "crash_penalty", low=0.0)
         self.n_steps = round(episode_time / self.dt)  # steps per episode
-        self.faults = tuple(DEFAULT_FAULTS if faults is None else faults)
+        surface_limits = {
+            name: (float(low), float(high))
+            for name, low, high in zip(
+                SURFACE_NAMES, self.plant.surface_min, self.plant.surface_max, strict=True
+            )
+        }
+        self.faults = self._checked_faults(
+            DEFAULT_FAULTS if faults is None else faults, suite, surface_limits
+        )
         low = np.concatenate([np.full(s.size, _SENSOR_BOUND[s.name][0]) for s in suite])
         high = np.concatenate([np.full(s.size, _SENSOR_BOUND[s.name][1]) for s in suite])
         self.config = {
@@ -318,6 +358,7 @@ class F15FaultEnv(gym.Env):
             "crash_penalty": float(crash_penalty),
             "altitude_ft": float(altitude_ft),
             "airspeed_fps": float(airspeed_fps),
+            "surface_limits": surface_limits,
         }
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         if observation == "state":
@@ -331,6 +372,15 @@ class F15FaultEnv(gym.Env):
         self._episode = None
         self._renderer = None
         self.x = None
+        self._episode_over = False
+
+    @staticmethod
+    def _checked_faults(faults, suite, surface_limits) -> tuple:
+        """The faults as given, after checking them once against the surfaces and sensors."""
+        if isinstance(faults, str | dict) or not isinstance(faults, Sequence):
+            raise TypeError(f"faults must be a sequence of Fault or dict, got {faults!r}")
+        _fault_schedule(faults, sensor_layout(suite), surface_limits)
+        return tuple(faults)
 
     # ------------------------------------------------------------------ shared with the vector env
     def _command(self, t):
@@ -346,13 +396,17 @@ class F15FaultEnv(gym.Env):
         )
 
     def _begin(self, options):
+        options = check_reset_options(options, ("faults",))
         faults = self.faults
-        if options and "faults" in options:
-            faults = tuple(options["faults"])
+        if "faults" in options:
+            faults = self._checked_faults(
+                options["faults"], self.config["sensors"], self.config["surface_limits"]
+            )
         self._episode = _Episode(self.config, faults, self._bank, self._bank_index)
         x = self._episode.reset(self.np_random, self.trim)
         self.t = 0.0
         self.steps = 0
+        self._episode_over = False
         return x
 
     # ------------------------------------------------------------------ gymnasium API
@@ -366,10 +420,12 @@ class F15FaultEnv(gym.Env):
 
     def step(self, action):
         if self.x is None:
-            raise RuntimeError("call reset before step")
-        action = np.asarray(action, dtype=float).reshape(4)
-        if not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be finite, got {action}")
+            raise ResetNeeded("call reset() before step()")
+        if self._episode_over:
+            raise ResetNeeded(
+                "the episode has ended (terminated or truncated); call reset() before step()"
+            )
+        action = _checked_actions(action, (4,))
         action = np.clip(action, -1.0, 1.0)
         u = action_to_command(action, self.plant)
         x, y = self._advance(u, self._episode.p)
@@ -377,6 +433,7 @@ class F15FaultEnv(gym.Env):
         self.steps += 1
         self.t = self.steps * self.dt
         obs, reward, terminated, truncated, infos = _finish([self], x[None], y[None], action[None])
+        self._episode_over = bool(terminated[0] or truncated[0])
         if self.render_mode is not None:
             self._history.append((self.t, x.copy()))
         if self.render_mode == "human":
@@ -411,6 +468,22 @@ class F15FaultEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _checked_actions(actions, shape: tuple) -> np.ndarray:
+    """Actions as a float array of ``shape`` (normalised, not clipped); TypeError when not
+    numeric, ValueError on a wrong shape (a single env also takes a (1, 4) batch) or a
+    non-finite entry."""
+    a = numeric_array(actions, "action")
+    if a.shape != shape and not (a.size == 4 and len(shape) == 1 and a.shape == (1, 4)):
+        raise ValueError(
+            f"action must have shape {shape} (stabilator, aileron, rudder, throttle"
+            f"{' per sub-environment' if len(shape) == 2 else ''}), got shape {a.shape}"
+        )
+    a = a.reshape(shape)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be finite, got {a}")
+    return a
 
 
 def _finish(envs, x, y, actions):
@@ -535,7 +608,8 @@ class F15FaultVectorEnv(VectorEnv):
     Sub-environment i behaves exactly like ``F15FaultEnv`` reset with seed ``seed + i``
     (faults and sensors stay per environment; the RK4 integration runs on all rows at once).
     Autoreset follows Gymnasium's default next-step mode: the step after an episode ends resets
-    that environment and returns its first observation with zero reward.
+    that environment and returns its first observation with zero reward. Errors as
+    :class:`F15FaultEnv`; ``step`` before ``reset`` raises :class:`ResetNeeded`.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -544,7 +618,7 @@ class F15FaultVectorEnv(VectorEnv):
         if kwargs.get("render_mode") is not None:
             raise ValueError("the batched F-15 environment does not render")
         kwargs.pop("render_mode", None)
-        self.num_envs = num_envs
+        self.num_envs = positive_integer(num_envs, "num_envs")
         first = F15FaultEnv(**kwargs)
         self.envs = [first] + [
             F15FaultEnv(plant=first.plant, **kwargs) for _ in range(num_envs - 1)
@@ -577,9 +651,9 @@ class F15FaultVectorEnv(VectorEnv):
         return np.stack(observations), _stack_infos(infos)
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=float).reshape(self.num_envs, 4)
-        if not np.all(np.isfinite(actions)):
-            raise ValueError("actions must be finite")
+        if any(env.x is None for env in self.envs):
+            raise ResetNeeded("call reset() before step()")
+        actions = _checked_actions(actions, (self.num_envs, 4))
         actions = np.clip(actions, -1.0, 1.0)
         live = ~self._needs_reset
         u = action_to_command(actions, self.plant)

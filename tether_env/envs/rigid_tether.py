@@ -15,6 +15,12 @@ from tether_env.envs.tether_base import (
     RetrievalTask,
     TetherRetrievalEnv,
 )
+from tether_env.envs.validation import (
+    check_reset_options,
+    positive_integer,
+    state_std,
+    state_vector,
+)
 from tether_env.physics.rigid_tether import rk4_sample
 
 __all__ = ["RigidTetherRetrievalEnv", "RigidTetherRetrievalVectorEnv"]
@@ -96,9 +102,7 @@ class RigidTetherRetrievalEnv(TetherRetrievalEnv):
 
     def __init__(self, render_mode: str | None = None, substeps: int = 1, **kwargs: Any):
         super().__init__(render_mode=render_mode, **kwargs)
-        if substeps < 1:
-            raise ValueError(f"substeps must be >= 1, got {substeps}")
-        self.substeps = int(substeps)
+        self.substeps = positive_integer(substeps, "substeps")
 
     def _reset_plant(self, x0: np.ndarray) -> None:
         self._state = tuple(float(v) for v in x0)
@@ -124,6 +128,12 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
     vectorization_mode="vector_entry_point", **kwargs)``; the keyword arguments are those of
     the single environment except ``observation``, ``sensors``, ``faults`` and
     ``render_mode`` (full state only, no faults, no rendering: for training and sweeps).
+    ``reset(options={"initial_state": x0})`` takes one start (4,) for all or one per
+    sub-environment (num_envs, 4).
+
+    Errors: as the single environment (a non-numeric action raises TypeError, a non-finite one
+    or a wrong count ValueError, an unknown reset option ValueError); stepping past the end of
+    an episode is the autoreset above, not an error.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -140,17 +150,15 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
         RetrievalTask.__init__(self, **task_kwargs)
         if render_mode is not None:
             raise ValueError("the batched rigid tether environment does not render")
-        if num_envs < 1 or substeps < 1:
-            raise ValueError("need num_envs >= 1 and substeps >= 1")
-        self.num_envs = int(num_envs)
+        self.num_envs = positive_integer(num_envs, "num_envs")
         self.render_mode = None
-        self.substeps = int(substeps)
-        self.initial_state = np.array(
-            (0.0, 0.0, 1.0, 0.0) if initial_state is None else initial_state, dtype=float
-        ).reshape(4)
-        self.initial_state_std = (
-            None if initial_state_std is None else np.array(initial_state_std, float).reshape(4)
+        self.substeps = positive_integer(substeps, "substeps")
+        self.initial_state = (
+            np.array((0.0, 0.0, 1.0, 0.0))
+            if initial_state is None
+            else state_vector(initial_state, "initial_state")
         )
+        self.initial_state_std = state_std(initial_state_std)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.single_observation_space = spaces.Box(-STATE_BOUND, STATE_BOUND, dtype=np.float64)
@@ -171,10 +179,13 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
         self._steps[mask] = 0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        options = check_reset_options(options, ("initial_state",))
         super().reset(seed=seed)
         start = self.initial_state
-        if options is not None and "initial_state" in options:
-            start = np.array(options["initial_state"], dtype=float)
+        if "initial_state" in options:
+            start = state_vector(
+                options["initial_state"], 'options["initial_state"]', rows=self.num_envs
+            )
         self._start = np.broadcast_to(start, (self.num_envs, 4)).copy()
         self._draw_start(np.ones(self.num_envs, dtype=bool))
         lengths = self._x[:, 2]
@@ -183,7 +194,10 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
             and np.all(lengths > self.min_length)
             and np.all(lengths < self.max_length)
         ):
-            raise ValueError("initial states must be finite with min_length < Lambda < max_length")
+            raise ValueError(
+                "initial_state must be finite with min_length < Lambda < max_length (after the "
+                f"initial_state_std perturbation), got {self._x.tolist()}"
+            )
         self._prev_done[:] = False
         return self._x.copy(), {"state": self._x.copy(), "time": self._time.copy()}
 

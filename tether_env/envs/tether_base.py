@@ -16,6 +16,15 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from tether_env.envs.validation import (
+    ResetNeeded,
+    check_reset_options,
+    matrix,
+    numeric_array,
+    real_number,
+    state_std,
+    state_vector,
+)
 from tether_env.faults import FaultSchedule
 from tether_env.physics.tether_units import TetherParameters
 from tether_env.sensors import Sensor, SensorSuite
@@ -31,7 +40,8 @@ __all__ = [
 
 DEFAULT_U_MAX = 8.0
 """Largest commandable nondimensional tension (102 N at the defaults): the hold tension at
-20 km is ~3.06 and the feedback law of DESIGN.md section 6 peaks at 5.85, so 8 leaves margin."""
+20 km is ~3.06 and the feedback-linearised baseline law peaks at 5.85 on the
+nominal retrieval, so 8 leaves margin."""
 
 STATE_BOUND = np.array((math.pi, 20.0, 4.0, 20.0))
 """Observation-space half-widths of (theta, theta', Lambda, Lambda'), far outside any
@@ -122,26 +132,28 @@ class RetrievalTask:
         termination_penalty: float = 100.0,
         parameters: TetherParameters | None = None,
     ):
-        if not (control_dt > 0 and episode_length >= control_dt):
-            raise ValueError("need control_dt > 0 and episode_length >= control_dt")
-        if not u_max > 0:
-            raise ValueError(f"u_max must be > 0, got {u_max}")
-        self.control_dt = float(control_dt)
-        self.episode_length = float(episode_length)
+        control_dt = real_number(control_dt, "control_dt", low=0.0, low_inclusive=False)
+        episode_length = real_number(episode_length, "episode_length", low=control_dt)
+        u_max = real_number(u_max, "u_max", low=0.0, low_inclusive=False)
+        self.control_dt = control_dt
+        self.episode_length = episode_length
         self.n_steps = math.ceil(self.episode_length / self.control_dt - 1e-9)
-        self.u_max = float(u_max)
-        self.Q = np.eye(4) if Q is None else np.array(Q, dtype=float).reshape(4, 4)
-        self.R = float(R)
-        self.S_f = np.diag([1.0, 1.0, 10.0, 1.0]) if S_f is None else np.array(S_f, float)
-        self.S_f = self.S_f.reshape(4, 4)
-        self.u_desired = float(u_desired)
-        self.x_target = np.array((0.0, 0.0, 0.05, 0.0) if x_target is None else x_target, float)
-        self.min_length = float(min_length)
-        self.max_length = float(max_length)
+        self.u_max = u_max
+        self.Q = np.eye(4) if Q is None else matrix(Q, "Q", (4, 4))
+        self.R = real_number(R, "R", low=0.0)
+        self.S_f = np.diag([1.0, 1.0, 10.0, 1.0]) if S_f is None else matrix(S_f, "S_f", (4, 4))
+        self.u_desired = real_number(u_desired, "u_desired")
+        self.x_target = (
+            np.array((0.0, 0.0, 0.05, 0.0))
+            if x_target is None
+            else matrix(x_target, "x_target", (4,))
+        )
+        self.min_length = real_number(min_length, "min_length")
+        self.max_length = real_number(max_length, "max_length")
         if not self.max_length > self.min_length:
             raise ValueError(f"need max_length > min_length, got {max_length} <= {min_length}")
-        self.max_libration = float(max_libration)
-        self.termination_penalty = float(termination_penalty)
+        self.max_libration = real_number(max_libration, "max_libration", low=0.0)
+        self.termination_penalty = real_number(termination_penalty, "termination_penalty")
         self.parameters = TetherParameters() if parameters is None else parameters
         self.state_cost = self._make_state_cost()
 
@@ -214,9 +226,10 @@ class RetrievalTask:
     def validate_actions(self, action, batch_shape: tuple) -> tuple[np.ndarray, np.ndarray]:
         """Check actions: returns (actions as float array of ``batch_shape``, clipped copy).
 
-        Raises ValueError on a non-finite action or on a wrong size.
+        Raises TypeError on a non-numeric action (e.g. a string), ValueError on a non-finite
+        action or on a wrong size.
         """
-        a = np.asarray(action, dtype=float)
+        a = numeric_array(action, "action")
         if a.size != math.prod(batch_shape):
             raise ValueError(f"action must have {math.prod(batch_shape)} element(s), got {a.shape}")
         a = a.reshape(batch_shape)
@@ -227,9 +240,10 @@ class RetrievalTask:
     def validate_action(self, action) -> float:
         """Check one plant's action of one element: returns it as a float (not clipped).
 
-        Raises ValueError on a non-finite action or on a wrong size.
+        Raises TypeError on a non-numeric action (e.g. a string), ValueError on a non-finite
+        action or on a wrong size.
         """
-        a = np.asarray(action, dtype=float)
+        a = numeric_array(action, "action")
         if a.size != 1:
             raise ValueError(f"action must have 1 element, got shape {a.shape}")
         value = a.item()
@@ -251,10 +265,11 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
         readings (range, line of sight, reel length, reel rate), see :func:`default_sensors`.
     initial_state : array of 4 or None
         Start state (theta, theta', Lambda, Lambda'), default the paper's (0, 0, 1, 0);
-        ``reset(options={"initial_state": ...})`` overrides it for one episode.
-    initial_state_std : array of 4 or None
+        ``reset(options={"initial_state": ...})`` overrides it for one episode (the only
+        reset option).
+    initial_state_std : float, array of 4 or None
         Standard deviations of Gaussian perturbations added to the start state at each reset
-        (drawn from ``np_random``); default none.
+        (drawn from ``np_random``); a scalar applies to every component; default none.
     sensors : sequence of Sensor or None
         The measurement suite (default :func:`default_sensors`).
     faults : sequence of tether_env.faults.Fault (or dicts)
@@ -262,6 +277,14 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
         ``"reel"`` act on the tension (applied u = clip(k u_cmd + b, 0, u_max); the cost uses the
         applied u), sensor faults on the sensors by name (``observation="measurement"``).
         ``info["faults"]`` describes them; ``info["sensor_valid"]`` flags dropouts.
+
+    Errors and fallbacks
+    --------------------
+    A non-numeric action (e.g. the string "0.5") raises TypeError, a non-finite one or one of
+    the wrong size ValueError; out-of-range actions are clipped and flagged in ``info``. An
+    unknown ``reset`` option raises ValueError listing the valid ones. Stepping after the
+    episode has ended (terminated or truncated) raises :class:`ResetNeeded` (a RuntimeError)
+    instead of charging the termination again: call ``reset`` first.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
@@ -283,12 +306,12 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
             raise ValueError(f"observation must be 'state' or 'measurement', got {observation!r}")
         self.render_mode = render_mode
         self.observation = observation
-        self.initial_state = np.array(
-            (0.0, 0.0, 1.0, 0.0) if initial_state is None else initial_state, dtype=float
-        ).reshape(4)
-        self.initial_state_std = (
-            None if initial_state_std is None else np.array(initial_state_std, float).reshape(4)
+        self.initial_state = (
+            np.array((0.0, 0.0, 1.0, 0.0))
+            if initial_state is None
+            else state_vector(initial_state, "initial_state")
         )
+        self.initial_state_std = state_std(initial_state_std)
         self.sensor_suite = SensorSuite(
             default_sensors(self.parameters) if sensors is None else sensors
         )
@@ -314,6 +337,7 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
         self._time = 0.0
         self._step_count = 0
         self._tension = 0.0
+        self._episode_over = False
         self._renderer: TetherRenderer | None = None
 
     # ---- plant hooks -------------------------------------------------------------------------
@@ -345,23 +369,26 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
 
     # ---- gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        options = check_reset_options(options, ("initial_state",))
         super().reset(seed=seed)
         if seed is not None or self._seed_root is None:
             self._seed_root = np.random.SeedSequence(seed)
         sensor_stream, fault_stream = self._seed_root.spawn(2)
         x0 = self.initial_state
-        if options is not None and "initial_state" in options:
-            x0 = np.array(options["initial_state"], dtype=float).reshape(4)
+        if "initial_state" in options:
+            x0 = state_vector(options["initial_state"], 'options["initial_state"]')
         if self.initial_state_std is not None:
             x0 = x0 + self.initial_state_std * self.np_random.standard_normal(4)
         if not (np.all(np.isfinite(x0)) and self.min_length < x0[2] < self.max_length):
             raise ValueError(
-                f"initial state must be finite with min_length < Lambda < max_length, got {x0}"
+                "initial_state must be finite with min_length < Lambda < max_length (after the "
+                f"initial_state_std perturbation), got {x0}"
             )
         self.sensor_suite.reset(sensor_stream)
         self.fault_schedule.reset(fault_stream)
         self._time = 0.0
         self._step_count = 0
+        self._episode_over = False
         self._reset_plant(x0)
         self._tension = float("nan")
         if self._renderer is not None:
@@ -371,6 +398,10 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
         return observation, self._info(None, False, False, False)
 
     def step(self, action):
+        if self._episode_over:
+            raise ResetNeeded(
+                "the episode has ended (terminated or truncated); call reset() before step()"
+            )
         a = self.validate_action(action)
         a_clipped = min(max(a, -1.0), 1.0)
         u = (a_clipped + 1.0) * (0.5 * self.u_max)
@@ -386,6 +417,7 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
         code = self.failure_code(theta, rate, lam, lam_rate)
         terminated = code != 0
         truncated = not terminated and self._step_count >= self.n_steps
+        self._episode_over = terminated or truncated
         if code == 1:
             cost = self.termination_penalty
         else:

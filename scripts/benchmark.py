@@ -97,10 +97,10 @@ def main(argv=None):
     parser.add_argument("--out", default="results", help="output directory")
     parser.add_argument("--json", action="store_true", help="print the JSON summary")
     parser.add_argument(
-        "--episode-length",
+        "--episode-time",
         type=float,
         default=None,
-        help="override the episode length, in the environment's unit (tether: its time unit, "
+        help="override the episode time, in the environment's unit (tether: its time unit, "
         "1/orbit rate; F-15: s, the fault starting in [8, 12] s)",
     )
     parser.add_argument("--no-oracle", action="store_true", help="skip the oracle solves")
@@ -160,8 +160,8 @@ def main(argv=None):
         # Each environment runs the requested scenarios it has (all by default).
         names = [name for name in args.scenarios or known[env] if name in known[env]]
         env_kwargs = {}
-        if args.episode_length is not None:
-            env_kwargs = {bench.ENV_FAMILIES[env].episode_length_key: args.episode_length}
+        if args.episode_time is not None:
+            env_kwargs = {"episode_time": args.episode_time}
         episode_kwargs[env] = env_kwargs
         tasks += bench.episode_tasks(
             [env],
@@ -201,7 +201,7 @@ def main(argv=None):
         bench.plot_trajectories(results, out / "benchmark_trajectories.png")
         rl_specs = [s for specs in policies.values() for s in specs if s.kind == "rl"]
         reference = {}
-        if args.episode_length is None:  # a shortened episode is not what training evaluated
+        if args.episode_time is None:  # a shortened episode is not what training evaluated
             reference = _rhc_costs_on_training_seeds(
                 rl_specs,
                 policies,

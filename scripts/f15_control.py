@@ -105,7 +105,7 @@ def run_controller(name, fault, seeds, episode_time, onset=ONSET_S):
         episode = rollout(run_env, timed, seed=seed)
         onset = fault_onset(episode)
         per_seed.append(episode_metrics(episode, env, onset))
-        traces.append((episode.info_array("t"), episode.info_array("state"), onset))
+        traces.append((episode.info_array("time"), episode.info_array("state"), onset))
     out = {
         "cost_pre_fault": _stats([m["cost_pre_fault"] for m in per_seed]),
         "cost_post_fault": _stats([m["cost_post_fault"] for m in per_seed]),

@@ -59,7 +59,7 @@ def test_unknown_entries_raise():
 
 
 def test_time_feature_counts_down_to_zero_at_the_time_limit():
-    env = TimeFeature(gym.make(RIGID, episode_length=0.05))
+    env = TimeFeature(gym.make(RIGID, episode_time=0.05))
     obs, _ = env.reset(seed=0)
     assert obs[-1] == 1.0 and env.observation_space.contains(obs)
     features = [obs[-1]]
@@ -76,7 +76,7 @@ def test_training_resumes_and_the_loaded_policy_matches_the_model(tmp_path):
     config = tmp_path / "ppo.yml"
     config.write_text(
         f"{RIGID}:\n  n_timesteps: 1024\n  n_envs: 1\n  n_steps: 512\n  batch_size: 128\n"
-        "  env_kwargs: {episode_length: 1.0}\n  wrappers:\n    - agents.wrappers.TimeFeature\n"
+        "  env_kwargs: {episode_time: 1.0}\n  wrappers:\n    - agents.wrappers.TimeFeature\n"
         "    - agents.wrappers.CenteredAction: {center: -0.25}\n"
         "  normalize: {norm_obs: true, norm_reward: true}\n"
     )
@@ -155,7 +155,7 @@ def test_filtered_observation_gives_the_estimates_filter_in_the_loop_gives():
     from controllers.in_the_loop import FilterInTheLoop
     from controllers.tether import tether_filter_factory
 
-    kwargs = dict(observation="measurement", episode_length=0.2, initial_state_std=[0.1] * 4)
+    kwargs = dict(observation="measurement", episode_time=0.2, initial_state_std=[0.1] * 4)
     trained_view = FilteredObservation(gym.make(RIGID, **kwargs))
     direct = rollout(trained_view, _LinearLaw(), seed=4)
     env = gym.make(RIGID, **kwargs)
@@ -201,7 +201,7 @@ def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_
     state_config = tmp_path / "state.yml"
     state_config.write_text(
         f"{RIGID}:\n  n_timesteps: 256\n  n_envs: 1\n  n_steps: 128\n  batch_size: 64\n"
-        "  env_kwargs: {episode_length: 0.2}\n  wrappers: [agents.wrappers.TimeFeature]\n"
+        "  env_kwargs: {episode_time: 0.2}\n  wrappers: [agents.wrappers.TimeFeature]\n"
         "  normalize: {norm_obs: true}\n"
     )
     kwargs = dict(eval_freq=10**6, eval_seeds=EVAL_SEEDS[:1], progress_bar=False)
@@ -212,7 +212,7 @@ def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_
     estimate_config.write_text(
         f"{RIGID}:\n  n_timesteps: 512\n  init_from: {tmp_path / 'seed'}{{seed}}\n  n_envs: 1\n"
         "  n_steps: 128\n  batch_size: 64\n"
-        "  env_kwargs: {episode_length: 0.2, observation: measurement}\n"
+        "  env_kwargs: {episode_time: 0.2, observation: measurement}\n"
         "  wrappers: [agents.wrappers.FilteredObservation, agents.wrappers.TimeFeature]\n"
         "  normalize: {norm_obs: true}\n"
     )
@@ -250,7 +250,7 @@ def test_training_seeds_as_parallel_tasks_give_the_same_agents_on_every_backend(
     config = tmp_path / "tiny.yml"
     config.write_text(
         f"{RIGID}:\n  n_timesteps: 512\n  n_envs: 1\n  n_steps: 256\n  batch_size: 64\n"
-        "  env_kwargs: {episode_length: 0.5}\n"
+        "  env_kwargs: {episode_time: 0.5}\n"
     )
     train_script = load_script("train.py")
     backends = ["local"] + (["ray"] if importlib.util.find_spec("ray") else [])

@@ -243,7 +243,7 @@ def test_stepping_after_the_end_raises_instead_of_charging_the_penalty_again(env
 
 
 def test_stepping_after_truncation_raises():
-    env = RigidTetherRetrievalEnv(episode_length=0.02)
+    env = RigidTetherRetrievalEnv(episode_time=0.02)
     env.reset(seed=0)
     truncations = [env.step(np.array([0.0]))[3] for _ in range(2)]
     assert truncations == [False, True]
@@ -266,7 +266,7 @@ def test_scalar_initial_state_std_is_that_std_on_every_component(env_class):
         (dict(initial_state_std=-0.1), "initial_state_std must be finite and >= 0"),
         (dict(initial_state=[0.0, 1.0]), r"initial_state must have shape \(4,\), got \(2,\)"),
         (dict(control_dt="0.01"), "control_dt must be numeric"),
-        (dict(episode_length=-1.0), "episode_length must be a finite number >= 0.01"),
+        (dict(episode_time=-1.0), "episode_time must be a finite number >= 0.01"),
         (dict(substeps=0), "substeps must be a finite number >= 1"),
     ],
 )
@@ -351,7 +351,7 @@ def _run_policy(env, policy, steps, seed=0):
 
 
 def test_policy_behind_observation_normalisation_warns_once_per_episode():
-    env = gym.wrappers.NormalizeObservation(gym.make(RIGID, episode_length=0.3))
+    env = gym.wrappers.NormalizeObservation(gym.make(RIGID, episode_time=0.3))
     policy = tether_rhc(env)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -367,7 +367,7 @@ def test_policy_behind_observation_normalisation_warns_once_per_episode():
 
 
 def test_policy_on_the_plant_state_does_not_warn():
-    env = gym.make(RIGID, episode_length=0.1)
+    env = gym.make(RIGID, episode_time=0.1)
     policy = tether_rhc(env)
     with warnings.catch_warnings():
         warnings.simplefilter("error", PersistentFallbackWarning)
@@ -482,7 +482,7 @@ def test_random_bad_filter_arguments(filter_class, name, value):
     _call_with(make, name, value, FILTER_ARGS, accepted=accepted)
 
 
-TETHER_ARGS = ["control_dt", "episode_length", "u_max", "R", "u_desired", "min_length",
+TETHER_ARGS = ["control_dt", "episode_time", "u_max", "R", "u_desired", "min_length",
                "max_length", "max_libration", "termination_penalty", "initial_state",
                "initial_state_std", "substeps", "Q", "S_f", "x_target"]  # fmt: skip
 

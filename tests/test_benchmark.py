@@ -19,7 +19,7 @@ from controllers.tether import FeedbackLinearisedRetrieval
 
 RIGID = "tether_env/RigidTetherRetrieval-v0"
 FLEXIBLE = "tether_env/FlexibleTetherRetrieval-v0"
-SHORT = {"episode_length": 0.2}  # 20 samples
+SHORT = {"episode_time": 0.2}  # 20 samples
 SEEDS = EVAL_SEEDS[:2]
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "benchmark.py"
 
@@ -31,7 +31,7 @@ def agents_root(tmp_path_factory):
         tmp_path_factory.mktemp("pretrained"),
         RIGID,
         "  n_envs: 1\n  n_steps: 512\n  batch_size: 128\n  n_epochs: 2\n"
-        "  env_kwargs: {episode_length: 0.2}\n  wrappers: [agents.wrappers.TimeFeature]\n"
+        "  env_kwargs: {episode_time: 0.2}\n  wrappers: [agents.wrappers.TimeFeature]\n"
         "  normalize: {norm_obs: true, norm_reward: true}\n",
         timesteps=2048,
     )
@@ -137,7 +137,7 @@ def test_same_seeds_give_identical_results_serial_and_in_the_process_pool(agents
         ["nominal", "perturbed"],
         {RIGID: specs, FLEXIBLE: specs[::2]},
         SEEDS,
-        env_kwargs={"episode_length": 0.05},
+        env_kwargs={"episode_time": 0.05},
         oracle=False,
     )
     serial = bench.run_tasks(tasks, workers=1, progress=False)
@@ -301,7 +301,7 @@ def _run_cli(args, capsys):
 
 def test_cli_writes_tables_json_and_plots(tmp_path, capsys, agents_root):
     args = ["--envs", RIGID, "--scenarios", "nominal", "perturbed", "--seeds", "2"]
-    args += ["--policies", "baseline", "rl", "--workers", "1", "--episode-length", "0.2"]
+    args += ["--policies", "baseline", "rl", "--workers", "1", "--episode-time", "0.2"]
     args += ["--agents", str(agents_root), "--out", str(tmp_path), "--json", "--no-oracle"]
     out = json.loads(_run_cli(args, capsys))
     policies = out["envs"][RIGID]["policies"]

@@ -130,7 +130,7 @@ def test_f15_summary_tables_and_plots(every_kind, tmp_path):
 
 
 def test_cli_benchmarks_the_f15_on_its_own_scenarios(tmp_path, capsys):
-    args = ["--envs", F15, "--policies", "rhc", "--seeds", "1", "--episode-length", "0.4"]
+    args = ["--envs", F15, "--policies", "rhc", "--seeds", "1", "--episode-time", "0.4"]
     args += ["--workers", "1", "--out", str(tmp_path), "--json", "--no-plots"]
     load_script("benchmark.py").main(args)
     out = json.loads(capsys.readouterr().out)

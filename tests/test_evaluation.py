@@ -17,13 +17,13 @@ def test_latency_summary_is_median_p95_and_max():
 
 
 def test_a_policy_without_diagnostics_reports_zeros():
-    env = gym.make("tether_env/RigidTetherRetrieval-v0", episode_length=0.05)
+    env = gym.make("tether_env/RigidTetherRetrieval-v0", episode_time=0.05)
     assert policy_diagnostics(FeedbackLinearisedRetrieval(env)) == Diagnostics(0, 0)
 
 
 def test_filter_in_the_loop_adds_its_fallbacks_to_the_wrapped_policys():
     env = gym.make(
-        "tether_env/RigidTetherRetrieval-v0", episode_length=0.2, observation="measurement"
+        "tether_env/RigidTetherRetrieval-v0", episode_time=0.2, observation="measurement"
     )
     rhc = tether_rhc(env, max_iter=1)  # one Newton step: most decisions fail and fall back
     policy = FilterInTheLoop(rhc, tether_filter_factory(env))

@@ -85,7 +85,7 @@ def test_locked_stabilator_stays_locked_and_info_reports_it_from_onset():
         action = env.action_trim + np.array([rng.uniform(-0.1, 0.1), 0.0, 0.0, 0.0])
         _, _, _, _, info = env.step(action)
         active = info["fault"]["faults"][0]["active"]
-        assert active == (info["t"] >= 0.5 - 1e-12)
+        assert active == (info["time"] >= 0.5 - 1e-12)
         if active and onset_step is None:
             onset_step, lock_position = k, info["state"][15]
             assert info["fault"]["k"]["stabilator_left"] == 0.0
@@ -139,11 +139,11 @@ def test_loss_of_control_terminates_with_penalty():
         _, reward, terminated, truncated, info = env.step(np.array([0.0, 1.0, 0.0, 0.0]))
         if terminated:
             break
-    assert terminated and not truncated and info["termination"] == "bank beyond 75 deg"
+    assert terminated and not truncated and info["termination_reason"] == "bank beyond 75 deg"
     # The penalty plus the step's cost for each step left: crashing never pays.
-    steps_left = round((env.config["episode_time"] - info["t"]) / env.dt)
-    step_cost = (-reward - 100.0) / (1 + steps_left)
-    assert steps_left > 0 and step_cost > (75 / 10) ** 2  # at least the roll error's share
+    steps_left = round((env.config["episode_time"] - info["time"]) / env.dt)
+    assert -reward == pytest.approx(100.0 + (1 + steps_left) * info["step_cost"], rel=1e-12)
+    assert steps_left > 0 and info["step_cost"] > (75 / 10) ** 2  # at least the roll error's share
 
 
 def test_episode_is_truncated_at_the_time_limit():
@@ -192,7 +192,7 @@ def test_vector_env_autoresets_on_the_next_step():
     assert truncated.all()
     _, rewards, terminated, truncated, infos = vec.step(trim)
     assert np.all(rewards == 0) and not terminated.any() and not truncated.any()
-    np.testing.assert_array_equal(infos["t"], [0.0, 0.0])
+    np.testing.assert_array_equal(infos["time"], [0.0, 0.0])
 
 
 def test_sensor_faults_act_on_the_observation():

@@ -23,7 +23,7 @@ for module in (agents, controllers, tether_env):
     assert target in pathlib.Path(module.__file__).resolve().parents, module.__file__
 runs = pretrained_runs()
 config = load_config("ppo", "tether_env/RigidTetherRetrieval-v0")
-env = gym.make("tether_env/RigidTetherRetrieval-v0", episode_length=0.5)
+env = gym.make("tether_env/RigidTetherRetrieval-v0", episode_time=0.5)
 episode = rollout(env, load_agent("ppo/tether_env_RigidTetherRetrieval-v0/seed0"), seed=0)
 steps = len(episode.rewards)
 print(json.dumps({"runs": len(runs), "env_kwargs": config.env_kwargs, "steps": steps}))

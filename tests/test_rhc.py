@@ -13,7 +13,7 @@ RIGID = "tether_env/RigidTetherRetrieval-v0"
 
 
 def short_env(length=0.3):
-    return gym.make(RIGID, episode_length=length)
+    return gym.make(RIGID, episode_time=length)
 
 
 def test_first_decision_is_the_open_loop_optimum_initial_control():

@@ -54,7 +54,7 @@ def test_action_map_and_objective_contract():
     np.testing.assert_allclose(env.action_to_tension([-1.0, 1.0]), [0.0, env.u_max])
     u = np.array([0.15, 3.0, 5.85])
     np.testing.assert_allclose(env.action_to_tension(env.tension_to_action(u)), u)
-    assert env.control_dt == 0.01 and env.episode_length == pytest.approx(4 * math.pi)
+    assert env.control_dt == 0.01 and env.episode_time == pytest.approx(4 * math.pi)
     np.testing.assert_array_equal(env.x_target, [0, 0, 0.05, 0])
     np.testing.assert_array_equal(env.Q, np.eye(4))
     np.testing.assert_array_equal(env.S_f, np.diag([1.0, 1.0, 10.0, 1.0]))
@@ -139,7 +139,7 @@ def _rigid_cost_reference(x0, tensions, dts, env):
 
 def test_rigid_return_is_minus_j():
     # an episode length that is not a multiple of the sample: the last step is shortened
-    env = gym.make(RIGID, episode_length=1.005)
+    env = gym.make(RIGID, episode_time=1.005)
     _, rewards, infos = _run(env, seed=0, policy=_feedback_action)
     assert len(rewards) == 101 and infos[-1]["time"] == pytest.approx(1.005, abs=1e-14)
     tensions = [info["tension"] for info in infos[1:]]
@@ -159,7 +159,7 @@ def test_rigid_paper_retrieval_completes_under_the_baseline_feedback():
 
 def test_flexible_return_is_minus_j_of_the_true_trajectory():
     """Sum of rewards vs J recomputed on a 10x finer RK4 run with Simpson quadrature."""
-    env = gym.make(FLEXIBLE, episode_length=1.0)
+    env = gym.make(FLEXIBLE, episode_time=1.0)
     _, rewards, infos = _run(env, seed=0, policy=_feedback_action)
     unwrapped = env.unwrapped
     fine = FlexibleTether(integrator="rk4", step_factor=0.15)
@@ -232,7 +232,7 @@ def test_termination_reasons(env_cls):
 
 def test_vector_env_matches_single_env_and_autoresets():
     count = 3
-    kwargs = {"episode_length": 0.5}
+    kwargs = {"episode_time": 0.5}
     vec = gym.make_vec(RIGID, num_envs=count, vectorization_mode="vector_entry_point", **kwargs)
     starts = np.array([[0.0, 0.0, 1.0, 0.0], [0.2, -0.1, 0.7, 0.05], [-0.3, 0.2, 0.4, 0.0]])
     obs, _ = vec.reset(seed=0, options={"initial_state": starts})

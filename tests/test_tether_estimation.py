@@ -13,7 +13,7 @@ RIGID = "tether_env/RigidTetherRetrieval-v0"
 
 
 def test_filter_in_the_loop_tracks_the_state_and_matches_full_state_control():
-    kwargs = dict(episode_length=1.0, initial_state_std=[0.02, 0.01, 0.01, 0.005])
+    kwargs = dict(episode_time=1.0, initial_state_std=[0.02, 0.01, 0.01, 0.005])
     measured = gym.make(RIGID, observation="measurement", **kwargs)
     policy = FilterInTheLoop(tether_rhc(measured), tether_filter_factory(measured))
     estimates, truth = [], []

@@ -37,8 +37,6 @@ class EnvFamily:
         ``"state"`` and whatever else ``overlay`` needs.
     overlay : callable
         ``overlay(trajectory) -> (x label, {y label: (x, y)})``: the panels of the plot.
-    episode_length_key : str
-        The environment's keyword of the episode length (``--episode-length``).
     filter_kinds : tuple of str
         The kinds whose policy acts behind the filter: :data:`FILTER_KINDS`, and any other
         kind that runs on the measured environment (the F-15's baseline).
@@ -56,7 +54,6 @@ class EnvFamily:
     control_period_s: Callable
     trajectory: Callable[[Episode], dict]
     overlay: Callable[[dict], tuple]
-    episode_length_key: str
     filter_kinds: tuple[str, ...] = FILTER_KINDS
     oracle: Callable | None = None
 

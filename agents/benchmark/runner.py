@@ -95,8 +95,7 @@ def run_episode(task: EpisodeTask) -> dict:
         "steps": len(episode.rewards),
         "cost": -episode.episode_return,
         "terminated": bool(episode.terminated),
-        # The tether reports "termination_reason" (None), the F-15 "termination" ("").
-        "termination_reason": last.get("termination_reason", last.get("termination")) or None,
+        "termination_reason": last["termination_reason"],
         "slack_steps": int(sum(bool(i.get("slack", False)) for i in steps)),
         "negative_tension_requests": int(
             sum(bool(i.get("negative_tension_requested", False)) for i in steps)

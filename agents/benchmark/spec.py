@@ -59,7 +59,7 @@ class PolicySpec:
 @dataclass
 class EpisodeTask:
     """One benchmark episode. ``env_kwargs`` override the scenario's (e.g. a short
-    ``episode_length`` for tests); ``keep_trajectory`` returns the family's trajectory too;
+    ``episode_time`` for tests); ``keep_trajectory`` returns the family's trajectory too;
     ``oracle`` also solves the open-loop optimum from this episode's start (``"rhc"`` on an
     environment whose family has an oracle)."""
 

@@ -44,7 +44,6 @@ from controllers.rhc import RecedingHorizonPolicy
 from tether_env.envs.f15_fault import (
     action_to_command,
 )
-from tether_env.physics.f15 import SURFACE_NAMES
 
 __all__ = [
     "FaultAdaptiveRHC",
@@ -202,10 +201,8 @@ class PrivilegedObservation(gym.Wrapper):
 
     @staticmethod
     def _privileged(info):
-        fault = info["fault"]
-        params = np.array([*(fault["k"][s] for s in SURFACE_NAMES),
-                           *(fault["b"][s] for s in SURFACE_NAMES), 0.0, 0.0])  # fmt: skip
-        return np.concatenate([to_filter_state(info["state"])[0], params[PARAMETER_INDEX]])
+        parameters = info["fault_parameters"][PARAMETER_INDEX]
+        return np.concatenate([to_filter_state(info["state"])[0], parameters])
 
     def reset(self, **kwargs):
         _, info = self.env.reset(**kwargs)

@@ -20,7 +20,7 @@ from controllers.f15.estimation import (
     F15EstimationModel,
 )
 from tether_env.envs.f15_fault import action_to_command, command_to_action
-from tether_env.physics.f15 import SURFACE_NAMES, F15Plant, euler_from_quaternion_analytic
+from tether_env.physics.f15 import F15Plant, euler_from_quaternion_analytic
 from tether_env.physics.f15_sensors import sensor_layout
 
 __all__ = [
@@ -149,21 +149,13 @@ def fly(env, seed: int, sas: ExcitationSAS) -> FlightRecord:
     episode = rollout(env, sas, seed=seed)
     infos = episode.infos
     plant = env.unwrapped.plant
-    params = np.array(
-        [
-            [*(i["fault"]["k"][s] for s in SURFACE_NAMES),
-             *(i["fault"]["b"][s] for s in SURFACE_NAMES),
-             *i["fault"]["wing_damage"]]
-            for i in infos
-        ]
-    )  # fmt: skip
     return FlightRecord(
-        t=np.array([i["t"] for i in infos]),
+        t=np.array([i["time"] for i in infos]),
         observations=np.array(episode.observations),
         fresh=np.array([i["sensor_fresh"] for i in infos]),
         commands=action_to_command(np.clip(np.array(episode.actions), -1, 1), plant),
         states=np.array([i["state"] for i in infos]),
-        params=params,
+        params=np.array([i["fault_parameters"] for i in infos]),
         onset=float(infos[0]["fault"]["faults"][0]["onset"]),
         terminated=episode.terminated,
     )

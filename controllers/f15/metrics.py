@@ -37,11 +37,8 @@ def episode_metrics(episode: Episode, env, onset: float) -> dict:
     """Figures of one episode of ``env`` (an ``F15FaultEnv``, possibly wrapped) whose fault
     started at ``onset`` s (see the module docstring; None where a figure does not exist)."""
     env = env.unwrapped
-    t = episode.info_array("t")[1:]
-    cost = -np.array(episode.rewards)
-    if episode.terminated:  # the env charged the penalty plus the step's cost per step left
-        steps_left = round((env.config["episode_time"] - t[-1]) / env.dt)
-        cost[-1] = (cost[-1] - env.config["crash_penalty"]) / (1 + steps_left)
+    t = episode.info_array("time")[1:]
+    cost = episode.info_array("step_cost")[1:]  # the tracking cost, without a crash's
     states = episode.info_array("state")[1:]
     command = episode.info_array("command")[1:]
     roll, pitch, _ = euler_from_quaternion(states[:, 6:10])

@@ -102,10 +102,10 @@ def retrieval_oracle(task, x0, guess_times, guess_states, guess_controls, *, deg
     """
     from controllers.pseudospectral import jgl_nodes, solve_ocp
 
-    problem = task_problem(task, horizon=task.episode_length)
+    problem = task_problem(task, horizon=task.episode_time)
     times = np.asarray(guess_times, dtype=float)
     controls = np.asarray(guess_controls, dtype=float).reshape(-1)
-    nodes_t = 0.5 * task.episode_length * (jgl_nodes(degree) + 1.0)
+    nodes_t = 0.5 * task.episode_time * (jgl_nodes(degree) + 1.0)
     x_guess = np.column_stack(
         [np.interp(nodes_t, times, np.asarray(guess_states)[:, i]) for i in range(4)]
     )

@@ -158,12 +158,13 @@ class _Episode:
         low, high = self.config["obs_bounds"]
         return np.clip(measured, low, high)
 
-    def info(self, x, t, command, terminated_reason):
+    def info(self, x, t, command, termination_reason, step_cost):
         fs = self.fault_state
         return {
-            "t": t,
+            "time": t,
             "state": x.copy(),
-            "privileged": ("state", "fault"),
+            "privileged": ("state", "fault", "fault_parameters"),
+            "fault_parameters": self.p.copy(),
             "fault": {
                 "k": dict(zip(SURFACE_NAMES, fs.k.tolist(), strict=True)),
                 "b": dict(zip(SURFACE_NAMES, fs.b.tolist(), strict=True)),
@@ -173,7 +174,8 @@ class _Episode:
             "command": command,
             "sensor_fresh": self.fresh.copy(),
             "sensor_valid": self.valid.copy(),
-            "termination": terminated_reason,
+            "termination_reason": termination_reason or None,
+            "step_cost": step_cost,
         }
 
 
@@ -265,7 +267,7 @@ class F15FaultEnv(gym.Env):
 
     ``altitude_ft`` (20,000), ``airspeed_fps`` (780), ``faults`` (list of
     :class:`tether_env.faults.Fault` or dicts; default the locked left stabilator; also
-    ``reset(options={"faults": [...]})``), ``observation`` ("sensors" | "state"), ``sensors``
+    ``reset(options={"faults": [...]})``), ``observation`` ("measurement" | "state"), ``sensors``
     ("full" | "degraded"), ``pitch_command`` / ``roll_command`` (sequences of (time s, deg)
     breakpoints, piecewise constant; default the trim pitch and wings level), ``episode_time``,
     ``perturb``, ``crash_penalty`` (100), ``render_mode`` ("rgb_array" | "human").
@@ -276,10 +278,14 @@ class F15FaultEnv(gym.Env):
     :class:`tether_env.faults.Fault`).
 
     ``info`` holds, flagged in ``info["privileged"]``, the true state and the true fault
-    (``k``, ``b`` of each surface, wing damage, each fault's onset and activity, reported from
-    the first observation at or after the onset; the plant feels the fault from that time on),
-    plus the command, sensor freshness/validity and the
-    termination reason. The fault state is updated at each 50 Hz step; physics is RK4 at 100 Hz.
+    (``fault``: ``k``, ``b`` of each surface, wing damage, each fault's onset and activity,
+    reported from the first observation at or after the onset, the plant feeling the fault from
+    that time on; ``fault_parameters``: the same as the plant's parameter vector, k and b of the
+    four surfaces then wing damage), plus ``time`` (s), ``command``, sensor freshness/validity,
+    ``step_cost`` (the step's tracking cost, the crash cost of a loss of control left out: 0 at
+    reset) and ``termination_reason`` (None, or why control was lost), the keys the tether
+    environments also report. The fault state is updated at each 50 Hz step; physics is RK4 at
+    100 Hz.
 
     ## Errors and fallbacks
 
@@ -293,7 +299,10 @@ class F15FaultEnv(gym.Env):
 
     ## Version History
 
-    * v0: Initial version.
+    * v0: Initial version; ``observation="measurement"`` (was ``"sensors"``),
+      ``info["time"]``, ``info["termination_reason"]`` and ``info["step_cost"]`` (were
+      ``info["t"]`` and ``info["termination"]``, ``""`` while running) name what both plant
+      families share; ``info["fault_parameters"]`` added.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -303,7 +312,7 @@ class F15FaultEnv(gym.Env):
         altitude_ft: float = 20_000.0,
         airspeed_fps: float = 780.0,
         faults: Sequence | None = None,
-        observation: str = "sensors",
+        observation: str = "measurement",
         sensors: str | Sequence = "full",
         pitch_command: Sequence = (),
         roll_command: Sequence = (),
@@ -313,8 +322,8 @@ class F15FaultEnv(gym.Env):
         render_mode: str | None = None,
         plant: F15Plant | None = None,
     ):
-        if observation not in ("sensors", "state"):
-            raise ValueError(f"observation must be 'sensors' or 'state', got {observation!r}")
+        if observation not in ("measurement", "state"):
+            raise ValueError(f"observation must be 'measurement' or 'state', got {observation!r}")
         if isinstance(sensors, str):
             if sensors not in SENSOR_SUITES:
                 raise ValueError(f"sensors must be one of {tuple(SENSOR_SUITES)}, got {sensors!r}")
@@ -415,7 +424,7 @@ class F15FaultEnv(gym.Env):
         self.x, y = self._start(self._begin(options))
         obs = _observe([self], self.x[None], y[None])[0]
         self._history = [(self.t, self.x.copy())]
-        info = self._episode.info(self.x, self.t, self._command(self.t), "")
+        info = self._episode.info(self.x, self.t, self._command(self.t), None, 0.0)
         return obs, info
 
     def step(self, action):
@@ -491,7 +500,7 @@ def _finish(envs, x, y, actions):
     configuration) whose plants just moved to the rows of x, with measurement truths y."""
     config = envs[0].config
     commands = np.array([env._command(env.t) for env in envs])
-    cost = _cost(y, x, actions, commands, envs[0].action_trim)
+    step_cost = _cost(y, x, actions, commands, envs[0].action_trim)
     reasons = _envelope_exceeded(y, x, config["altitude_ft"] - 2000.0)
     terminated = reasons != ""
     times = np.array([env.t for env in envs])
@@ -499,14 +508,14 @@ def _finish(envs, x, y, actions):
     # stayed where it was lost: otherwise ending the episode early would be cheaper than flying
     # on with large errors, and an agent would learn to crash.
     steps_left = np.round((config["episode_time"] - times) / envs[0].dt)
-    cost = cost + terminated * (config["crash_penalty"] + steps_left * cost)
+    cost = step_cost + terminated * (config["crash_penalty"] + steps_left * step_cost)
     truncated = ~terminated & (times >= config["episode_time"] - 1e-9)
     for env, xi in zip(envs, x, strict=True):
         env._episode.update_faults(env.t, xi)
     observations = _observe(envs, x, y)
     infos = [
-        env._episode.info(xi, env.t, command, reason)
-        for env, xi, command, reason in zip(envs, x, commands, reasons, strict=True)
+        env._episode.info(xi, env.t, command, reason, float(c))
+        for env, xi, command, reason, c in zip(envs, x, commands, reasons, step_cost, strict=True)
     ]
     return observations, -cost, terminated, truncated, infos
 

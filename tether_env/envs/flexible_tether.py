@@ -69,7 +69,8 @@ class FlexibleTetherRetrievalEnv(TetherRetrievalEnv):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; ``episode_time`` (was ``episode_length``) and ``info["step_cost"]``
+      (was ``info["cost"]``) as in the rigid environment.
     """
 
     def __init__(

@@ -75,13 +75,13 @@ class RigidTetherRetrievalEnv(TetherRetrievalEnv):
     Terminated when the tether is lost: Lambda <= ``min_length`` (0.01; ``"reeled_in"``),
     |theta| > ``max_libration`` (90 deg; ``"tumbling"``), Lambda >= ``max_length`` (1.5;
     ``"overdeployed"``: more tether paid out than the reel holds) or a non-finite state
-    (``"diverged"``), with ``info["termination_reason"]``. Truncated at ``episode_length``
+    (``"diverged"``), with ``info["termination_reason"]``. Truncated at ``episode_time``
     (4 pi, 1257 steps at the default sample; the last step is shortened to end exactly there).
 
     ## Arguments
 
     ``gym.make("tether_env/RigidTetherRetrieval-v0", render_mode=None, observation="state",
-    control_dt=0.01, episode_length=4*pi, u_max=8.0, substeps=1, initial_state=None,
+    control_dt=0.01, episode_time=4*pi, u_max=8.0, substeps=1, initial_state=None,
     initial_state_std=None, sensors=None, faults=(), Q=None, R=1.0, S_f=None,
     u_desired=0.15, x_target=None, min_length=0.01, max_length=1.5, max_libration=pi/2,
     termination_penalty=100.0, parameters=None)``. ``substeps``: RK4 steps per sample (one is
@@ -90,14 +90,18 @@ class RigidTetherRetrievalEnv(TetherRetrievalEnv):
     ``faults``: :class:`tether_env.faults.Fault` specs (onsets in seconds) on the actuator
     ``"reel"`` (the applied tension becomes k u + b, clipped to [0, u_max]) and on the sensors.
 
-    ``info``: ``state`` (true), ``time``, ``tension`` (applied, nondimensional),
-    ``commanded_tension``, ``tension_N``, ``termination_reason``, ``action_clipped``,
-    ``negative_tension_requested``, ``slack`` (zero tension), ``cost`` (this step's), and with
-    faults ``faults`` and ``sensor_valid``.
+    ``info``: ``state`` (true), ``time`` (τ), ``tension`` (applied, nondimensional),
+    ``commanded_tension``, ``tension_N``, ``termination_reason`` (None while it runs),
+    ``action_clipped``, ``negative_tension_requested``, ``slack`` (zero tension), ``step_cost``
+    (the objective's share of this step: running cost, plus the terminal cost on the last step;
+    the reward is −step_cost, minus ``termination_penalty`` on a termination), and with faults
+    ``faults`` and ``sensor_valid``.
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; ``episode_time`` (was ``episode_length``) and ``info["step_cost"]``
+      (was ``info["cost"]``, which included the termination penalty) name what both plant
+      families share.
     """
 
     def __init__(self, render_mode: str | None = None, substeps: int = 1, **kwargs: Any):
@@ -204,7 +208,7 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
     def step(self, actions):
         raw, clipped = self.validate_actions(actions, (self.num_envs,))
         u = (clipped + 1.0) * (0.5 * self.u_max)
-        dt = np.minimum(self.control_dt, self.episode_length - self._time)
+        dt = np.minimum(self.control_dt, self.episode_time - self._time)
         with np.errstate(all="ignore"):  # a diverging plant is reported, not warned about
             x_next, state_cost = rk4_sample(
                 tuple(self._x.T), u, dt, self.substeps, self.state_cost, np.sin, np.cos
@@ -215,15 +219,17 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
             codes = self.failure_codes(*x_next)
             terminated = codes != 0
             truncated = ~terminated & (self._steps >= self.n_steps)
-            cost = state_cost + self.control_cost_rate(u) * dt
+            step_cost = state_cost + self.control_cost_rate(u) * dt
             ended = terminated | truncated
-            cost = np.where(ended, cost + self.terminal_cost(self._x), cost)
-            cost = np.where(terminated, cost + self.termination_penalty, cost)
+            step_cost = np.where(ended, step_cost + self.terminal_cost(self._x), step_cost)
+            cost = np.where(terminated, step_cost + self.termination_penalty, step_cost)
             cost = np.where(codes == 1, self.termination_penalty, cost)
+            step_cost = np.where(codes == 1, np.nan, step_cost)
         reasons = np.array([TERMINATION_REASONS[c] for c in codes], dtype=object)
         if self._prev_done.any():
             self._draw_start(self._prev_done)
             cost[self._prev_done] = 0.0
+            step_cost[self._prev_done] = 0.0
             terminated[self._prev_done] = False
             truncated[self._prev_done] = False
             reasons[self._prev_done] = None
@@ -237,6 +243,6 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
             "action_clipped": raw != clipped,
             "negative_tension_requested": raw < -1.0,
             "slack": u == 0.0,
-            "cost": cost,
+            "step_cost": step_cost,
         }
         return self._x.copy(), -cost, terminated, truncated, info

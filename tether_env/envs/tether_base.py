@@ -38,6 +38,8 @@ __all__ = [
     "default_sensors",
 ]
 
+MAX_EPISODE_STEPS = 10**9
+"""Most steps an episode may have: beyond, ``control_dt`` is a mistake (e.g. a denormal)."""
 DEFAULT_U_MAX = 8.0
 """Largest commandable nondimensional tension (102 N at the defaults): the hold tension at
 20 km is ~3.06 and the feedback-linearised baseline law peaks at 5.85 on the
@@ -92,9 +94,9 @@ class RetrievalTask:
     ----------
     control_dt : float
         Control sample (nondimensional time), default 0.01 (8.84 s).
-    episode_length : float
+    episode_time : float
         Episode length (nondimensional time), default 4 pi (two orbits). The last step is
-        shortened so that the episode covers exactly ``[0, episode_length]``.
+        shortened so that the episode covers exactly ``[0, episode_time]``.
     u_max : float
         Tension at action +1 (action -1 is zero tension).
     Q, R, S_f, u_desired, x_target
@@ -119,7 +121,7 @@ class RetrievalTask:
     def __init__(
         self,
         control_dt: float = 0.01,
-        episode_length: float = 4.0 * math.pi,
+        episode_time: float = 4.0 * math.pi,
         u_max: float = DEFAULT_U_MAX,
         Q: np.ndarray | None = None,
         R: float = 1.0,
@@ -133,11 +135,17 @@ class RetrievalTask:
         parameters: TetherParameters | None = None,
     ):
         control_dt = real_number(control_dt, "control_dt", low=0.0, low_inclusive=False)
-        episode_length = real_number(episode_length, "episode_length", low=control_dt)
+        episode_time = real_number(episode_time, "episode_time", low=control_dt)
         u_max = real_number(u_max, "u_max", low=0.0, low_inclusive=False)
         self.control_dt = control_dt
-        self.episode_length = episode_length
-        self.n_steps = math.ceil(self.episode_length / self.control_dt - 1e-9)
+        self.episode_time = episode_time
+        steps = self.episode_time / self.control_dt
+        if not steps <= MAX_EPISODE_STEPS:
+            raise ValueError(
+                f"episode_time / control_dt must be at most {MAX_EPISODE_STEPS:,} steps, got "
+                f"{episode_time!r} / {control_dt!r}"
+            )
+        self.n_steps = math.ceil(steps - 1e-9)
         self.u_max = u_max
         self.Q = np.eye(4) if Q is None else matrix(Q, "Q", (4, 4))
         self.R = real_number(R, "R", low=0.0)
@@ -408,7 +416,7 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
         if self.fault_schedule.faults:
             faults = self.fault_schedule.state(self._time / self.parameters.orbit_rate)
             u = min(max(faults.k[0] * u + faults.b[0], 0.0), self.u_max)
-        dt = min(self.control_dt, self.episode_length - self._time)
+        dt = min(self.control_dt, self.episode_time - self._time)
         state_cost, slack = self._advance(u, dt)
         self._tension = u
         self._time += dt
@@ -419,20 +427,19 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
         truncated = not terminated and self._step_count >= self.n_steps
         self._episode_over = terminated or truncated
         if code == 1:
-            cost = self.termination_penalty
+            step_cost, cost = math.nan, self.termination_penalty
         else:
-            cost = state_cost + self.control_cost_rate(u) * dt
+            step_cost = state_cost + self.control_cost_rate(u) * dt
             if terminated or truncated:
-                cost += float(self.terminal_cost(self._state))
-            if terminated:
-                cost += self.termination_penalty
+                step_cost += float(self.terminal_cost(self._state))
+            cost = step_cost + self.termination_penalty if terminated else step_cost
         self._record()
         if self.render_mode == "human":
             self.render()
         observation = self._observe()
         info = self._info(TERMINATION_REASONS[code], a != a_clipped, slack, a < -1.0)
         info["commanded_tension"] = (a_clipped + 1.0) * (0.5 * self.u_max)
-        info["cost"] = cost
+        info["step_cost"] = step_cost
         return observation, -cost, terminated, truncated, info
 
     def _observe(self) -> np.ndarray:
@@ -476,7 +483,7 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode= to make")
             return None
-        return self._renderer.draw(self._tether_points(), self.episode_length, self.u_max)
+        return self._renderer.draw(self._tether_points(), self.episode_time, self.u_max)
 
     def close(self):
         if self._renderer is not None:

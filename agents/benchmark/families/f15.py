@@ -52,7 +52,7 @@ def _f15_metrics(env, episode: Episode) -> dict:
 
 def _f15_trajectory(episode: Episode) -> dict:
     return {
-        "time": episode.info_array("t"),
+        "time": episode.info_array("time"),
         "state": episode.info_array("state"),
         "command": episode.info_array("command"),
     }
@@ -112,7 +112,6 @@ register_env_family(
         control_period_s=lambda env: env.unwrapped.dt,
         trajectory=_f15_trajectory,
         overlay=_f15_overlay,
-        episode_length_key="episode_time",
         # The baseline is the script's "lqr": the fault-unaware LQR fed by the SR-UKF.
         filter_kinds=(*FILTER_KINDS, "baseline"),
     ),

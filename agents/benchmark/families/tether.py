@@ -110,7 +110,6 @@ for _env_id, _oracle in ((RIGID_ID, _tether_oracle), (FLEXIBLE_ID, None)):
             control_period_s=_tether_control_period_s,
             trajectory=_tether_trajectory,
             overlay=_tether_overlay,
-            episode_length_key="episode_length",
             oracle=_oracle,
         ),
     )

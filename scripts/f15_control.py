@@ -25,13 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.evaluation import TimedPolicy
+from controllers.evaluation import TimedPolicy, latency_summary
 from controllers.f15 import episode_metrics, fault_onset
 from controllers.threads import pin_single_thread
 from tether_env.physics.f15 import euler_from_quaternion
 from tether_env.scenarios import F15_EPISODE_TIME_S as EPISODE_TIME_S
 from tether_env.scenarios import F15_FAULTS as FAULTS
 from tether_env.scenarios import F15_ONSET_S as ONSET_S
+from tether_env.scenarios import f15_scenario
 
 
 def _positive(kind):
@@ -54,24 +55,23 @@ DEADLINE_S = 0.02
 CONTROLLERS = ("lqr", "adaptive_rhc", "oracle_rhc")
 
 
-def make_controller(name, env):
-    """(policy, environment to run it on, RHC or None, filter wrapper or None)."""
-    from controllers.f15 import (
-        FaultAdaptiveRHC,
-        LinearF15Model,
-        PrivilegedObservation,
-        TrimLQRPolicy,
-        srukf_factory,
-    )
+KINDS = {"lqr": "baseline", "adaptive_rhc": "rhc+filter", "oracle_rhc": "rhc"}
+"""Each controller is the head-to-head benchmark's policy of this kind on the F-15."""
+
+
+def make_controller(name, env_kwargs):
+    """(policy, environment to run it on, FaultAdaptiveRHC or None, filter wrapper or None),
+    built by the benchmark's F-15 family."""
+    import agents.benchmark as bench
     from controllers.in_the_loop import FilterInTheLoop
 
-    model = LinearF15Model(env.plant, env.trim)
-    if name == "oracle_rhc":
-        rhc = FaultAdaptiveRHC(model, control_dt=env.dt)
-        return rhc, PrivilegedObservation(env), rhc, None
-    inner = TrimLQRPolicy(model) if name == "lqr" else FaultAdaptiveRHC(model, control_dt=env.dt)
-    looped = FilterInTheLoop(inner, srukf_factory(env))
-    return looped, env, (inner if name == "adaptive_rhc" else None), looped
+    kind = KINDS[name]
+    family = bench.family_of(bench.F15_ID)
+    env = family.make_env(bench.F15_ID, env_kwargs, kind in family.filter_kinds)
+    policy = bench.build_policy(bench.PolicySpec(name, kind), env)
+    looped = policy if isinstance(policy, FilterInTheLoop) else None
+    inner = policy if looped is None else looped.policy
+    return policy, env, (None if kind == "baseline" else inner), looped
 
 
 def _stats(values):
@@ -84,9 +84,7 @@ def _stats(values):
 def _latency(seconds):
     ms = 1e3 * np.asarray(seconds)
     return {
-        "median": float(np.median(ms)),
-        "p95": float(np.percentile(ms, 95)),
-        "max": float(ms.max()),
+        **latency_summary(ms),
         "deadline_misses": int(np.sum(ms > 1e3 * DEADLINE_S)),
         "decisions": int(ms.size),
     }
@@ -94,15 +92,13 @@ def _latency(seconds):
 
 def run_controller(name, fault, seeds, episode_time, onset=ONSET_S):
     from controllers.evaluation import rollout
-    from tether_env.envs.f15_fault import F15FaultEnv
 
-    faults = [dict(FAULTS[fault], onset=tuple(onset))]
-    env = F15FaultEnv(episode_time=episode_time, faults=faults)
-    policy, run_env, rhc, looped = make_controller(name, env)
+    scenario = f15_scenario(fault, episode_time, onset)
+    policy, env, rhc, looped = make_controller(name, scenario.env_kwargs)
     timed = TimedPolicy(policy)
     per_seed, traces = [], []
     for seed in seeds:
-        episode = rollout(run_env, timed, seed=seed)
+        episode = rollout(env, timed, seed=seed)
         onset = fault_onset(episode)
         per_seed.append(episode_metrics(episode, env, onset))
         traces.append((episode.info_array("time"), episode.info_array("state"), onset))

@@ -33,21 +33,20 @@ from pathlib import Path
 import numpy as np
 
 from controllers.threads import pin_single_thread
+from tether_env.scenarios import (
+    ESTIMATION_ONSET_S,
+    ESTIMATION_SCENARIOS,
+    ESTIMATION_TIME_S,
+    f15_scenario,
+)
 
 _DEG = np.pi / 180.0
 SCENARIOS = {
-    "A": {"sensors": "full", "fault": {"kind": "locked", "target": "stabilator_left"}},
-    "B": {
-        "sensors": "degraded",
-        "fault": {"kind": "hard_over", "target": "stabilator_left", "value": 5.0 * _DEG},
-    },
-    "A_jsbsim": {
-        "sensors": "full",
-        "fault": {"kind": "locked", "target": "stabilator_left"},
-        "truth": "jsbsim",
-    },
+    "A": ("estimation_A", "ours"),
+    "B": ("estimation_B", "ours"),
+    "A_jsbsim": ("estimation_A", "jsbsim"),
 }
-ONSET_S = (6.0, 10.0)
+"""The rows: a named scenario of :mod:`tether_env.scenarios` and the truth plant."""
 FILTER_LABELS = {
     "srukf": "SR-UKF a=1",
     "srukf_small_alpha": "SR-UKF a=1e-3",
@@ -58,14 +57,17 @@ FILTER_LABELS = {
 TRUTH_LABELS = {"ours": "ours (F15Plant)", "jsbsim": "JSBSim's f15"}
 
 
-def make_env(scenario: str, episode_time: float, onset=ONSET_S):
-    spec = SCENARIOS[scenario]
-    if spec.get("truth") == "jsbsim":
+def make_env(scenario: str, episode_time: float, onset=ESTIMATION_ONSET_S):
+    """The environment of a row: its named scenario at ``episode_time`` s with the fault's
+    onset drawn in ``onset``, on our plant or JSBSim's f15."""
+    name, truth = SCENARIOS[scenario]
+    fault, sensors = ESTIMATION_SCENARIOS[name]
+    kwargs = f15_scenario(fault, episode_time, onset, sensors).env_kwargs
+    if truth == "jsbsim":
         from tether_env.envs.f15_jsbsim import JSBSimF15FaultEnv as environment
     else:
         from tether_env.envs.f15_fault import F15FaultEnv as environment
-    fault = dict(spec["fault"], onset=tuple(onset))
-    return environment(episode_time=episode_time, faults=[fault], sensors=spec["sensors"])
+    return environment(**kwargs)
 
 
 def run_scenario(
@@ -74,7 +76,7 @@ def run_scenario(
     episode_time: float,
     filterpy_seeds: int,
     filterpy_steps: int | None = None,
-    onset=ONSET_S,
+    onset=ESTIMATION_ONSET_S,
 ):
     """Figures of every filter in one scenario, and the runs of the first seed (for plots).
 
@@ -116,9 +118,9 @@ def run_scenario(
             agreement.append(float(np.nanmax(np.abs(peer.estimates - ours) / scale)))
     filters = {kind: summarise_runs(r) for kind, r in runs.items() if r}
     out = {
-        "sensors": SCENARIOS[scenario]["sensors"],
-        "fault": SCENARIOS[scenario]["fault"]["kind"],
-        "truth": SCENARIOS[scenario].get("truth", "ours"),
+        "sensors": ESTIMATION_SCENARIOS[SCENARIOS[scenario][0]][1],
+        "fault": ESTIMATION_SCENARIOS[SCENARIOS[scenario][0]][0],
+        "truth": SCENARIOS[scenario][1],
         "seeds": list(seeds),
         "lost_aircraft": int(sum(f.terminated for f in flights)),
         "filters": filters,
@@ -264,7 +266,7 @@ def main(argv=None):
     )
     parser.add_argument("--first-seed", type=int, default=0, help="seeds are consecutive")
     parser.add_argument(
-        "--episode-time", type=_positive(float), default=20.0, help="s (%(default)s)"
+        "--episode-time", type=_positive(float), default=ESTIMATION_TIME_S, help="s (%(default)s)"
     )
     parser.add_argument(
         "--scenarios", nargs="+", default=list(SCENARIOS), choices=sorted(SCENARIOS)
@@ -278,7 +280,7 @@ def main(argv=None):
         help="steps of each FilterPy run (default: the episode)",
     )
     parser.add_argument(
-        "--onset", nargs=2, type=float, default=ONSET_S, help="fault onset range (s)"
+        "--onset", nargs=2, type=float, default=ESTIMATION_ONSET_S, help="fault onset range (s)"
     )
     parser.add_argument(
         "--json", nargs="?", const="-", metavar="FILE", help="write JSON (to stdout without FILE)"
@@ -289,7 +291,7 @@ def main(argv=None):
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     results, examples = {}, {}
     for name in args.scenarios:
-        jsbsim_truth = SCENARIOS[name].get("truth") == "jsbsim"
+        jsbsim_truth = SCENARIOS[name][1] == "jsbsim"
         if jsbsim_truth and importlib.util.find_spec("jsbsim") is None:
             print(
                 f"jsbsim is not installed (extra 'jsbsim'): scenario {name} skipped",

@@ -28,6 +28,8 @@ import numpy as np
 
 __all__ = [
     "ESTIMATION_ONSET_S",
+    "ESTIMATION_SCENARIOS",
+    "ESTIMATION_TIME_S",
     "F15_EPISODE_TIME_S",
     "F15_FAULTS",
     "F15_ONSET_S",
@@ -56,6 +58,12 @@ F15_ONSET_S = (8.0, 12.0)
 F15_EPISODE_TIME_S = 30.0
 ESTIMATION_ONSET_S = (6.0, 10.0)
 """Range of the fault's onset (s) in the estimation scenarios."""
+ESTIMATION_TIME_S = 20.0
+ESTIMATION_SCENARIOS = {
+    "estimation_A": ("locked", "full"),
+    "estimation_B": ("hard_over", "degraded"),
+}
+"""The estimation scenarios' (fault, sensor suite) by name."""
 
 
 @dataclass
@@ -98,11 +106,8 @@ def _tether() -> dict[str, Scenario]:
 
 def _f15() -> dict[str, Scenario]:
     named = {fault: f15_scenario(fault) for fault in F15_FAULTS}
-    for name, fault, sensors in (
-        ("estimation_A", "locked", "full"),
-        ("estimation_B", "hard_over", "degraded"),
-    ):
-        named[name] = f15_scenario(fault, 20.0, ESTIMATION_ONSET_S, sensors, name)
+    for name, (fault, sensors) in ESTIMATION_SCENARIOS.items():
+        named[name] = f15_scenario(fault, ESTIMATION_TIME_S, ESTIMATION_ONSET_S, sensors, name)
     return named
 
 

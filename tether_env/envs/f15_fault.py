@@ -8,6 +8,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from tether_env.envs.f15_render import F15Renderer
 from tether_env.envs.validation import (
     ResetNeeded,
     check_reset_options,
@@ -470,7 +471,7 @@ class F15FaultEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode")
             return None
         if self._renderer is None:
-            self._renderer = _Renderer(self.render_mode)
+            self._renderer = F15Renderer(self.render_mode)
         return self._renderer.draw(self._history, self._command(self.t))
 
     def close(self):
@@ -545,70 +546,6 @@ def _stack_infos(infos):
             batched[key][:] = values
         batched[f"_{key}"] = np.ones(len(infos), dtype=bool)
     return batched
-
-
-class _Renderer:
-    """Matplotlib attitude indicator and altitude / attitude history."""
-
-    def __init__(self, mode):
-        import matplotlib
-
-        self.mode = mode
-        if mode == "human" and matplotlib.get_backend().lower() != "agg":
-            import matplotlib.pyplot as plt
-
-            self.figure = plt.figure(figsize=(8, 4), dpi=80)
-            self._plt = plt
-        else:
-            from matplotlib.backends.backend_agg import FigureCanvasAgg
-            from matplotlib.figure import Figure
-
-            self.figure = Figure(figsize=(8, 4), dpi=80)
-            FigureCanvasAgg(self.figure)
-            self._plt = None
-        self.horizon = self.figure.add_subplot(1, 2, 1)
-        self.trace = self.figure.add_subplot(1, 2, 2)
-
-    def draw(self, history, command):
-        times = np.array([t for t, _ in history])
-        states = np.array([x for _, x in history])
-        roll, pitch, _ = euler_from_quaternion(states[:, 6:10])
-        ax = self.horizon
-        ax.clear()
-        ax.set_xlim(-1, 1)
-        ax.set_ylim(-1, 1)
-        ax.set_aspect("equal")
-        ax.set_xticks([])
-        ax.set_yticks([])
-        offset = -pitch[-1] / (30 * _DEG)
-        c, s = np.cos(-roll[-1]), np.sin(-roll[-1])
-        xs = np.array([-3.0, 3.0, 3.0, -3.0])
-        ys = np.array([0.0, 0.0, -3.0, -3.0]) + offset
-        ax.set_facecolor("#6fa8dc")
-        ax.fill(c * xs - s * ys, s * xs + c * ys, color="#8b5a2b")
-        ax.plot([-0.4, -0.1, 0, 0.1, 0.4], [0, 0, -0.08, 0, 0], color="yellow", lw=3)
-        ax.set_title(
-            f"t = {times[-1]:.2f} s  roll {np.degrees(roll[-1]):+.1f}°  "
-            f"pitch {np.degrees(pitch[-1]):+.1f}°",
-            fontsize=8,
-        )
-        tr = self.trace
-        tr.clear()
-        tr.plot(times, states[:, 2] - command[2], label="altitude error (ft)")
-        tr.plot(times, np.degrees(roll) * 10, label="roll x10 (deg)")
-        tr.plot(times, np.degrees(pitch - command[1]) * 10, label="pitch error x10 (deg)")
-        tr.set_xlabel("time (s)")
-        tr.legend(fontsize=7, loc="upper left")
-        self.figure.canvas.draw()
-        if self.mode == "rgb_array":
-            return np.asarray(self.figure.canvas.buffer_rgba())[..., :3].copy()
-        if self._plt is not None:
-            self._plt.pause(0.001)
-        return None
-
-    def close(self):
-        if self._plt is not None:
-            self._plt.close(self.figure)
 
 
 class F15FaultVectorEnv(VectorEnv):

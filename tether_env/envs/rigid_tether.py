@@ -9,12 +9,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from tether_env.envs.tether_base import (
-    STATE_BOUND,
-    TERMINATION_REASONS,
-    RetrievalTask,
-    TetherRetrievalEnv,
-)
+from tether_env.envs.retrieval_task import TERMINATION_REASONS, RetrievalTask
+from tether_env.envs.tether_base import STATE_BOUND, TetherRetrievalEnv
 from tether_env.envs.validation import (
     check_reset_options,
     positive_integer,

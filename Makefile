@@ -49,7 +49,7 @@ demo: $(STAMP)
 		--page docs/results/benchmark.md --readme README.md
 
 bench: $(STAMP)
-	$(BIN)/python scripts/bench.py
+	$(BIN)/python scripts/bench.py --page docs/results/speed.md
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -13,8 +13,7 @@ Scenarios:
   to +5° at the same times (the SAS alone loses the aircraft at +10°).
 - A_jsbsim, the robustness row: scenario A with JSBSim's own f15 as the truth plant
   (:class:`tether_env.envs.f15_jsbsim.JSBSimF15FaultEnv`; the fault is realised through JSBSim's
-  surface commands), our model still inside the filters and the SAS: model mismatch. Skipped,
-  with a message, when the ``jsbsim`` package is not installed.
+  surface commands), our model still inside the filters and the SAS: model mismatch.
 
 Filters: our SR-UKF (α = 1), our SR-UKF with α = 1e-3, our EKF (complex-step Jacobians), our
 UKF, and FilterPy's UKF (α = 1; it calls the model once per sigma point, so by default it runs on
@@ -25,7 +24,7 @@ RMSE bars.
 """
 
 import argparse
-import importlib.util
+import io
 import json
 import sys
 from pathlib import Path
@@ -286,18 +285,19 @@ def main(argv=None):
         "--json", nargs="?", const="-", metavar="FILE", help="write JSON (to stdout without FILE)"
     )
     parser.add_argument("--plot", metavar="DIR", help="write PNG figures to DIR")
+    parser.add_argument(
+        "--page",
+        type=Path,
+        default=None,
+        help="also write the tables as a results page with its provenance, e.g. "
+        "docs/results/estimation.md",
+    )
     args = parser.parse_args(argv)
     pin_single_thread()
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     results, examples = {}, {}
     for name in args.scenarios:
         jsbsim_truth = SCENARIOS[name][1] == "jsbsim"
-        if jsbsim_truth and importlib.util.find_spec("jsbsim") is None:
-            print(
-                f"jsbsim is not installed (extra 'jsbsim'): scenario {name} skipped",
-                file=sys.stderr,
-            )
-            continue
         result, record, runs = run_scenario(
             name,
             seeds,
@@ -317,6 +317,14 @@ def main(argv=None):
         Path(args.json).write_text(json.dumps(document, indent=1))
     if args.plot:
         plot(results, examples, args.plot)
+    if args.page is not None:
+        from agents.benchmark.pages import write_page
+
+        tables = io.StringIO()
+        for name, result in results.items():
+            print_table(name, result, file=tables)
+        body = f"```text\n{tables.getvalue().strip()}\n```"
+        write_page(args.page, "F-15 fault estimation: SR-UKF, UKF, EKF and FilterPy", body)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ the solver's own latency and its failures.
 """
 
 import argparse
+import io
 import json
 import sys
 from pathlib import Path
@@ -197,6 +198,13 @@ def main(argv=None):
         "--json", nargs="?", const="-", metavar="FILE", help="write JSON (to stdout without FILE)"
     )
     parser.add_argument("--plot", metavar="DIR", help="write PNG figures to DIR")
+    parser.add_argument(
+        "--page",
+        type=Path,
+        default=None,
+        help="also write the tables as a results page with its provenance, e.g. "
+        "docs/results/f15_control.md",
+    )
     args = parser.parse_args(argv)
     pin_single_thread()
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
@@ -222,6 +230,14 @@ def main(argv=None):
         Path(args.json).write_text(json.dumps(document, indent=1))
     if args.plot:
         plot(traces, args.plot)
+    if args.page is not None:
+        from agents.benchmark.pages import write_page
+
+        tables = io.StringIO()
+        for fault, by_controller in results.items():
+            print_table(fault, by_controller, file=tables)
+        body = f"```text\n{tables.getvalue().strip()}\n```"
+        write_page(args.page, "F-15 control through a stabilator fault", body)
 
 
 if __name__ == "__main__":

@@ -56,3 +56,15 @@ def test_headline_rows_pick_the_best_rl_policy_and_keep_other_environments():
     assert "| ppo 12 [11, 13] |" in table[3] and "sac" not in table[3]
     assert "| 8.5 [8, 9] |" in table[3] and "| 10 [9, 11] |" in table[3]
     assert "100 steps, 1.0 min" in table[3]
+
+
+def test_a_script_writes_what_it_printed_as_its_results_page(tmp_path, capsys):
+    from script_loading import load_script
+
+    page = tmp_path / "table1.md"
+    load_script("table1.py").main(["--degrees", "20", "--repeat", "1", "--page", str(page)])
+    printed = capsys.readouterr().out.strip()
+    text = page.read_text()
+    assert text.startswith("# Table 1 of Williams, reproduced\n")
+    assert "--page" in text.splitlines()[2]  # the command that wrote it
+    assert f"```text\n{printed}\n```" in text

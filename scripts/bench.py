@@ -48,7 +48,6 @@ def main(argv=None):
         benches = [b for b in benches if any(word in b.stem for word in args.only)]
     if not benches:
         sys.exit("no benchmark matched")
-    command = " ".join(["python", "scripts/bench.py", *(argv or sys.argv[1:])])
     tee = _Tee(sys.stdout)
     with contextlib.redirect_stdout(tee):
         for bench in benches:
@@ -56,11 +55,13 @@ def main(argv=None):
             sys.argv = [str(bench)]
             runpy.run_path(str(bench), run_name="__main__")
     if args.page is not None:
-        from agents.benchmark.pages import write_page
+        from agents.benchmark.pages import command_line, write_page
 
-        body = f"```text\n{tee.copy.getvalue().strip()}\n```"
         write_page(
-            args.page, "Speed, each figure beside a peer measured in the same run", body, command
+            args.page,
+            "Speed, each figure beside a peer measured in the same run",
+            f"```text\n{tee.copy.getvalue().strip()}\n```",
+            command_line(__file__, argv),
         )
 
 

@@ -216,14 +216,16 @@ def main(argv=None):
             out / "benchmark_learning_curves.png",
         )
     if args.page is not None:
-        from agents.benchmark.pages import write_page
+        from agents.benchmark.pages import command_line, write_page
 
         note = (
             f"{len(tasks)} episodes, {wall:.0f} s of wall time; plots and CSV in `{out}/`.\n\n"
             "Cost = −return (the paper's objective J on the tether), mean over evaluation seeds "
             "with a bootstrap 95 % interval; RL: interquartile mean over training seeds."
         )
-        write_page(args.page, "Head-to-head benchmark", note + "\n\n" + table)
+        write_page(
+            args.page, "Head-to-head benchmark", f"{note}\n\n{table}", command_line(__file__, argv)
+        )
     if args.readme is not None:
         from agents.benchmark.pages import HEADLINE_END, HEADLINE_START, replace_block
 

@@ -318,13 +318,17 @@ def main(argv=None):
     if args.plot:
         plot(results, examples, args.plot)
     if args.page is not None:
-        from agents.benchmark.pages import write_page
+        from agents.benchmark.pages import command_line, write_page
 
         tables = io.StringIO()
         for name, result in results.items():
             print_table(name, result, file=tables)
-        body = f"```text\n{tables.getvalue().strip()}\n```"
-        write_page(args.page, "F-15 fault estimation: SR-UKF, UKF, EKF and FilterPy", body)
+        write_page(
+            args.page,
+            "F-15 fault estimation: SR-UKF, UKF, EKF and FilterPy",
+            f"```text\n{tables.getvalue().strip()}\n```",
+            command_line(__file__, argv),
+        )
 
 
 if __name__ == "__main__":

@@ -231,13 +231,17 @@ def main(argv=None):
     if args.plot:
         plot(traces, args.plot)
     if args.page is not None:
-        from agents.benchmark.pages import write_page
+        from agents.benchmark.pages import command_line, write_page
 
         tables = io.StringIO()
         for fault, by_controller in results.items():
             print_table(fault, by_controller, file=tables)
-        body = f"```text\n{tables.getvalue().strip()}\n```"
-        write_page(args.page, "F-15 control through a stabilator fault", body)
+        write_page(
+            args.page,
+            "F-15 control through a stabilator fault",
+            f"```text\n{tables.getvalue().strip()}\n```",
+            command_line(__file__, argv),
+        )
 
 
 if __name__ == "__main__":

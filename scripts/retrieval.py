@@ -12,6 +12,7 @@ statistics (latency median / p95 / max, iterations, failures, fallbacks).
 import argparse
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -205,12 +206,17 @@ def main(argv=None):
         if args.plot:
             print(f"\nFig. 2 written to {args.plot}")
     if args.page is not None:
-        from agents.benchmark.pages import write_page
+        from agents.benchmark.pages import command_line, write_page
 
         report = "\n\n".join(format_run(m) for m in runs)
-        figure = f"![Fig. 2](../{Path(args.plot).name})\n\n" if args.plot else ""
+        figure = ""
+        if args.plot:
+            figure = f"![Fig. 2]({os.path.relpath(args.plot, args.page.parent)})\n\n"
         write_page(
-            args.page, "Receding-horizon retrieval (Fig. 2)", f"{figure}```text\n{report}\n```"
+            args.page,
+            "Receding-horizon retrieval (Fig. 2)",
+            f"{figure}```text\n{report}\n```",
+            command_line(__file__, argv),
         )
 
 

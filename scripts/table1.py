@@ -184,10 +184,13 @@ def main(argv=None):
     else:
         print(format_table(rows))
     if args.page is not None:
-        from agents.benchmark.pages import write_page
+        from agents.benchmark.pages import command_line, write_page
 
         write_page(
-            args.page, "Table 1 of Williams, reproduced", f"```text\n{format_table(rows)}\n```"
+            args.page,
+            "Table 1 of Williams, reproduced",
+            f"```text\n{format_table(rows)}\n```",
+            command_line(__file__, argv),
         )
 
 

@@ -63,7 +63,7 @@ def test_a_script_writes_what_it_printed_as_its_results_page(tmp_path, capsys):
 
     page = tmp_path / "table1.md"
     load_script("table1.py").main(["--degrees", "20", "--repeat", "1", "--page", str(page)])
-    printed = capsys.readouterr().out.strip()
+    printed = capsys.readouterr().out.rstrip()
     text = page.read_text()
     assert text.startswith("# Table 1 of Williams, reproduced\n")
     assert "--page" in text.splitlines()[2]  # the command that wrote it

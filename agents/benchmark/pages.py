@@ -13,7 +13,14 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-__all__ = ["HEADLINE_END", "HEADLINE_START", "provenance", "replace_block", "write_page"]
+__all__ = [
+    "HEADLINE_END",
+    "HEADLINE_START",
+    "command_line",
+    "provenance",
+    "replace_block",
+    "write_page",
+]
 
 HEADLINE_START = "<!-- headline:start -->"
 HEADLINE_END = "<!-- headline:end -->"
@@ -38,24 +45,24 @@ def _version(package: str) -> str:
         return "not installed"
 
 
-def command_line(argv: list[str] | None = None) -> str:
-    """The command that is running, as a reader would type it from the project root."""
-    argv = sys.argv if argv is None else argv
-    script = Path(argv[0])
+def command_line(script: str | Path, argv: list[str] | None = None) -> str:
+    """The command running ``script`` with ``argv`` (default: this process's arguments), as a
+    reader would type it from the project root."""
+    path = Path(script).resolve()
     try:
-        script = script.resolve().relative_to(Path.cwd())
+        path = path.relative_to(Path.cwd())
     except ValueError:
         pass
-    return shlex.join(["python", str(script), *argv[1:]])
+    return shlex.join(["python", str(path), *(sys.argv[1:] if argv is None else argv)])
 
 
-def provenance(command: str | None = None) -> str:
+def provenance(command: str) -> str:
     """Markdown lines: command, date (UTC), machine and library versions."""
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     versions = ", ".join(f"{name} {_version(name)}" for name in _PACKAGES)
     return "\n".join(
         [
-            f"- command: `{command or command_line()}`",
+            f"- command: `{command}`",
             f"- date: {now}",
             f"- machine: {os.cpu_count()} cores, {_cpu_model()}, {platform.system()} "
             f"{platform.machine()}",
@@ -64,8 +71,9 @@ def provenance(command: str | None = None) -> str:
     )
 
 
-def write_page(path: str | Path, title: str, body: str, command: str | None = None) -> Path:
-    """Write the results page ``path``: ``title``, the provenance header, then ``body``."""
+def write_page(path: str | Path, title: str, body: str, command: str) -> Path:
+    """Write the results page ``path``: ``title``, the provenance header (``command``: what
+    wrote it, see :func:`command_line`), then ``body``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(f"# {title}\n\n{provenance(command)}\n\n{body.strip()}\n")

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.cli import positive
 from controllers.threads import pin_single_thread
 from tether_env.scenarios import (
     ESTIMATION_ONSET_S,
@@ -240,32 +241,16 @@ def plot(results, examples, directory):
     plt.close(fig)
 
 
-def _positive(kind):
-    """argparse ``type=``: a number of ``kind`` (int or float) > 0, else a usage error (rc 2)."""
-
-    def parse(text):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {text!r}") from None
-        if not (value > 0 and value < float("inf")):
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-        return value
-
-    parse.__name__ = f"positive {kind.__name__}"
-    return parse
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
-        "--seeds", type=_positive(int), default=20, help="Monte Carlo runs (%(default)s)"
+        "--seeds", type=positive(int), default=20, help="Monte Carlo runs (%(default)s)"
     )
     parser.add_argument("--first-seed", type=int, default=0, help="seeds are consecutive")
     parser.add_argument(
-        "--episode-time", type=_positive(float), default=ESTIMATION_TIME_S, help="s (%(default)s)"
+        "--episode-time", type=positive(float), default=ESTIMATION_TIME_S, help="s (%(default)s)"
     )
     parser.add_argument(
         "--scenarios", nargs="+", default=list(SCENARIOS), choices=sorted(SCENARIOS)
@@ -275,7 +260,7 @@ def main(argv=None):
     )
     parser.add_argument(
         "--filterpy-steps",
-        type=_positive(int),
+        type=positive(int),
         help="steps of each FilterPy run (default: the episode)",
     )
     parser.add_argument(

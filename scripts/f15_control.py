@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.cli import positive
 from controllers.evaluation import TimedPolicy, latency_summary
 from controllers.f15 import episode_metrics, fault_onset
 from controllers.threads import pin_single_thread
@@ -34,23 +35,6 @@ from tether_env.scenarios import F15_EPISODE_TIME_S as EPISODE_TIME_S
 from tether_env.scenarios import F15_FAULTS as FAULTS
 from tether_env.scenarios import F15_ONSET_S as ONSET_S
 from tether_env.scenarios import f15_scenario
-
-
-def _positive(kind):
-    """argparse ``type=``: a number of ``kind`` (int or float) > 0, else a usage error (rc 2)."""
-
-    def parse(text):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {text!r}") from None
-        if not (value > 0 and value < float("inf")):
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-        return value
-
-    parse.__name__ = f"positive {kind.__name__}"
-    return parse
-
 
 DEADLINE_S = 0.02
 CONTROLLERS = ("lqr", "adaptive_rhc", "oracle_rhc")
@@ -184,10 +168,10 @@ def main(argv=None):
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--seeds", type=_positive(int), default=10, help="episodes per controller")
+    parser.add_argument("--seeds", type=positive(int), default=10, help="episodes per controller")
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument(
-        "--episode-time", type=_positive(float), default=EPISODE_TIME_S, help="s (%(default)s)"
+        "--episode-time", type=positive(float), default=EPISODE_TIME_S, help="s (%(default)s)"
     )
     parser.add_argument("--faults", nargs="+", default=list(FAULTS), choices=list(FAULTS))
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)

@@ -15,23 +15,8 @@ behind agents.wrappers.FilteredObservation; configs in agents/configs/filter/).
 
 import argparse
 
+from agents.cli import positive
 from controllers.threads import pin_single_thread
-
-
-def _positive(kind):
-    """argparse ``type=``: a number of ``kind`` (int or float) > 0, else a usage error (rc 2)."""
-
-    def parse(text):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {text!r}") from None
-        if not (value > 0 and value < float("inf")):
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-        return value
-
-    parse.__name__ = f"positive {kind.__name__}"
-    return parse
 
 
 def main(argv=None):
@@ -48,7 +33,7 @@ def main(argv=None):
         "--seed", type=int, nargs="+", default=[0], help="training seed(s) (default: 0)"
     )
     parser.add_argument(
-        "--timesteps", type=_positive(int), help="total steps (default: the config's)"
+        "--timesteps", type=positive(int), help="total steps (default: the config's)"
     )
     parser.add_argument(
         "--config",
@@ -66,11 +51,11 @@ def main(argv=None):
         "(default: runs/ALGO/ENV/seed<k>, with --filter runs/filter/ALGO/ENV/seed<k>)",
     )
     parser.add_argument(
-        "--eval-freq", type=_positive(int), default=20_000, help="steps between evaluations"
+        "--eval-freq", type=positive(int), default=20_000, help="steps between evaluations"
     )
     parser.add_argument(
         "--eval-episodes",
-        type=_positive(int),
+        type=positive(int),
         default=5,
         help="evaluation seeds used (the first K of agents.training.EVAL_SEEDS)",
     )
@@ -79,7 +64,7 @@ def main(argv=None):
     )
     parser.add_argument("--address", help="address of an existing Ray cluster")
     parser.add_argument(
-        "--workers", type=_positive(int), default=2, help="parallel seeds (local: <= 2)"
+        "--workers", type=positive(int), default=2, help="parallel seeds (local: <= 2)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)

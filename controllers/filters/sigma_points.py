@@ -2,7 +2,9 @@
 
 The hot path calls LAPACK through ``scipy.linalg.lapack`` directly (``dgeqrf``, ``dpotrf``): the
 ``scipy.linalg.qr`` / ``cholesky`` wrappers cost 10-20 µs of argument checking per call, more than
-the factorisation itself at the sizes of a filter (n ~ 10).
+the factorisation itself at the sizes of a filter (n ~ 10). Real float64 input goes further and
+runs compiled kernels (:mod:`controllers.filters.kernels`: a Householder QR, numba); the LAPACK
+path (``_tria_rows_lapack``) and the numpy one (``_sigma_offsets_numpy``) stay as the reference.
 """
 
 from dataclasses import dataclass
@@ -10,6 +12,8 @@ from functools import lru_cache
 
 import numpy as np
 from scipy.linalg.lapack import dgeqrf, dpotrf
+
+from controllers.filters import kernels
 
 __all__ = [
     "SigmaWeights",
@@ -87,6 +91,17 @@ def sigma_offsets(factor: np.ndarray, gamma: float) -> np.ndarray:
     ``factor`` is any square root of the covariance (P = S Sᵀ). The order matches FilterPy's
     ``MerweScaledSigmaPoints``.
     """
+    if _is_float64_matrix(factor):
+        return kernels.sigma_offsets(factor, float(gamma))
+    return _sigma_offsets_numpy(factor, gamma)
+
+
+def _is_float64_matrix(a) -> bool:
+    return isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2
+
+
+def _sigma_offsets_numpy(factor: np.ndarray, gamma: float) -> np.ndarray:
+    """The numpy reference of :func:`sigma_offsets`."""
     n = factor.shape[0]
     offsets = np.empty((2 * n + 1, n))
     offsets[0] = 0.0
@@ -103,8 +118,16 @@ def sigma_points(x: np.ndarray, factor: np.ndarray, gamma: float) -> np.ndarray:
 def tria_rows(rows: np.ndarray) -> np.ndarray:
     """Lower-triangular L, non-negative diagonal, with L Lᵀ = rowsᵀ rows (rows: shape (k, n)).
 
-    ``rows`` is overwritten (pass a Fortran-ordered array to avoid a copy).
+    ``rows`` may be overwritten.
     """
+    if _is_float64_matrix(rows):
+        return kernels.tria_rows(rows)
+    return _tria_rows_lapack(rows)
+
+
+def _tria_rows_lapack(rows: np.ndarray) -> np.ndarray:
+    """The LAPACK reference of :func:`tria_rows` (``rows`` is overwritten when it is a
+    Fortran-ordered float64 array)."""
     k, n = rows.shape
     if k < n:
         rows = np.vstack([rows, np.zeros((n - k, n))])

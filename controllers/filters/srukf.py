@@ -4,14 +4,13 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.linalg.lapack import dpotrs, dtrtrs
+from scipy.linalg.lapack import dtrtrs
 
+from controllers.filters import kernels
 from controllers.filters.base import Model, SigmaPointFilterBase, nearest_psd
 from controllers.filters.sigma_points import psd_factor, sigma_offsets, sigma_points, tria_rows
 
 __all__ = ["SquareRootUKF"]
-
-_EPS = np.finfo(float).eps
 
 
 class SquareRootUKF(SigmaPointFilterBase):
@@ -116,19 +115,22 @@ class SquareRootUKF(SigmaPointFilterBase):
 
     def _factor(self, deviations: np.ndarray, noise_rows: np.ndarray) -> np.ndarray:
         """tria of the weighted deviations (rows are points) and the noise factor rows."""
-        k = deviations.shape[0]
         first = 1 if self._downdate_centre else 0
-        rows = np.empty((k - first + noise_rows.shape[0], deviations.shape[1]), order="F")
-        np.multiply(self._sqrt_wc[first:, None], deviations[first:], out=rows[: k - first])
-        rows[k - first :] = noise_rows
-        factor = tria_rows(rows)
+        if deviations.dtype == np.float64 and noise_rows.dtype == np.float64:
+            factor = kernels.weighted_tria(self._sqrt_wc, deviations, first, noise_rows)
+        else:
+            k = deviations.shape[0]
+            rows = np.empty((k - first + noise_rows.shape[0], deviations.shape[1]), order="F")
+            np.multiply(self._sqrt_wc[first:, None], deviations[first:], out=rows[: k - first])
+            rows[k - first :] = noise_rows
+            factor = tria_rows(rows)
         if first:
             factor = self._downdate(factor, self._sqrt_wc[0] * deviations[0])
         return factor
 
     def _downdate(self, factor: np.ndarray, v: np.ndarray) -> np.ndarray:
-        downdated = _cholesky_downdate(factor, v)
-        if downdated is None:
+        ok, downdated = kernels.cholesky_downdate(factor, v)
+        if not ok:
             self.stats.covariance_repairs += 1
             return psd_factor(nearest_psd(factor @ factor.T - np.outer(v, v)), "P")
         return downdated
@@ -148,7 +150,7 @@ class SquareRootUKF(SigmaPointFilterBase):
         dY = self.residual_z(Y, z_pred)
         sqrt_R = self._sqrt_R if rows is None else self._sqrt_R[rows]
         S_zz = self._factor(dY, sqrt_R.T)
-        P_xz = (w.cov[:, None] * dX).T @ dY
+        P_xz = kernels.cross_covariance(w.cov, dX, dY)
         gain_t = self._gain_transposed(S_zz, P_xz)
         innovation = self.residual_z(z, z_pred)
         self._x = self._x + innovation @ gain_t
@@ -160,11 +162,9 @@ class SquareRootUKF(SigmaPointFilterBase):
 
     def _gain_transposed(self, S_zz: np.ndarray, P_xz: np.ndarray) -> np.ndarray:
         """Kᵀ = P_zz⁻¹ P_xzᵀ from the factor of P_zz, pseudo-inverse if it is singular."""
-        diagonal = S_zz.diagonal()
-        if diagonal.min() > S_zz.shape[0] * _EPS * diagonal.max():
-            gain_t, info = dpotrs(S_zz, P_xz.T, lower=1)
-            if info == 0:
-                return gain_t
+        ok, gain_t = kernels.gain_transposed(S_zz, P_xz)
+        if ok:
+            return gain_t
         self.stats.singular_innovation += 1
         return np.linalg.pinv(S_zz @ S_zz.T, hermitian=True) @ P_xz.T
 

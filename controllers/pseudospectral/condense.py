@@ -39,9 +39,15 @@ N^2) without forming M. The factored matrix has its rows node by node and its co
 component by component (the row order only changes LU's pivot order, and it lets the node-local
 terms be written with batched products). With no pairs (q = 0) the same code assembles the full
 system, which is the fallback for models without kinematic structure.
+
+The assembly and the back-substitution run as compiled kernels
+(:mod:`controllers.pseudospectral.kernels`) for real coefficients; ``use_kernels=False`` (and
+complex input) runs the numpy reference, :meth:`CondensedSystem._solve_numpy`.
 """
 
 import numpy as np
+
+from controllers.pseudospectral import kernels
 
 __all__ = ["CondensedCollocation", "CondensedSystem", "kinematic_pairs"]
 
@@ -144,6 +150,14 @@ class CondensedCollocation:
         node = np.arange(k)[:, None, None]
         rows, cols = np.arange(r)[None, :, None], np.arange(r)[None, None, :]
         self.diagonal_index = ((node * r + rows) * r * k + cols * k + node).ravel()
+        # The kernels' view of the same layout: the coupling matrices, the constant diagonal
+        # block of each kept component, D_x and D_lam in one stack, and S.
+        diagonal_blocks = [constant[:, j, j, :] for j in range(r)]
+        self.d_blocks = np.ascontiguousarray(
+            np.concatenate([self.d_stack, np.array(diagonal_blocks), [d_x, d_lam]])
+        )
+        self.s = np.ascontiguousarray(-self.minus_sign[:, 0, 0])
+        self.shape = np.array([k, n, q, r], dtype=np.int64)
 
     def _gather_index(self, row_comp, unk_comp):
         """Where each entry of the permuted local rows comes from, and its sign.
@@ -210,12 +224,15 @@ class CondensedCollocation:
         """Order of the factored matrix."""
         return self.kept * self.k
 
-    def bind(self, terminal_block, terminal_rhs, x0) -> "CondensedSystem":
-        """The system of one solve: terminal condition lam_N - F x_N = g and x_0 = x0."""
+    def bind(self, terminal_block, terminal_rhs, x0, use_kernels: bool = True) -> "CondensedSystem":
+        """The system of one solve: terminal condition lam_N - F x_N = g and x_0 = x0.
+
+        ``use_kernels`` selects the compiled assembly (default) or the numpy reference.
+        """
         constants = np.concatenate(
             [[0.0, 1.0], x0, terminal_rhs, -np.asarray(terminal_block, float).reshape(-1)]
         )
-        return CondensedSystem(self, constants)
+        return CondensedSystem(self, constants, use_kernels)
 
 
 class CondensedSystem:
@@ -224,8 +241,11 @@ class CondensedSystem:
     Not shared between threads: it owns its work arrays.
     """
 
-    def __init__(self, layout: CondensedCollocation, constants: np.ndarray):
+    def __init__(
+        self, layout: CondensedCollocation, constants: np.ndarray, use_kernels: bool = True
+    ):
         self.layout = layout
+        self.use_kernels = bool(use_kernels)
         self.pairs = layout.pairs
         self._constants = constants
         k, r, q = layout.k, layout.kept, layout.q
@@ -237,6 +257,20 @@ class CondensedSystem:
         ``a_tilde``, ``coupling`` (W), ``g_hat`` are (K, n, n); ``rhs_x``, ``rhs_lam`` (K, n) are
         c and d. ``linear_solver`` has a method ``solve(matrix, rhs)``.
         """
+        arrays = (a_tilde, coupling, g_hat, rhs_x, rhs_lam)
+        if not (self.use_kernels and all(np.isrealobj(v) for v in arrays)):
+            return self._solve_numpy(linear_solver, *arrays)
+        lay = self.layout
+        gather, sign = lay.gather
+        matrix, rhs, right = kernels.assemble(
+            *(np.asarray(v, dtype=float) for v in arrays),
+            self._constants, gather, sign, lay.shape, lay.d_blocks, lay.s,
+        )  # fmt: skip
+        kept = linear_solver.solve(matrix, rhs, overwrite_matrix=True)
+        return kernels.back_substitute(kept, right, lay.d_blocks, lay.inverse_unk, lay.n)
+
+    def _solve_numpy(self, linear_solver, a_tilde, coupling, g_hat, rhs_x, rhs_lam):
+        """The numpy reference of :meth:`solve` (any dtype)."""
         lay = self.layout
         k, q, r = lay.k, lay.q, lay.kept
         q2 = 2 * q

@@ -16,13 +16,13 @@ which makes the iteration Newton's method on the same collocation equations (qua
 convergence; it also converges where the paper's iteration fails, e.g. Table 1 at N = 20).
 """
 
-import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 from numpy.polynomial import legendre
 
+from controllers.pseudospectral import elimination, kernels
 from controllers.pseudospectral.condense import CondensedCollocation, kinematic_pairs
 from controllers.pseudospectral.linear import ReusedLUSolver, SingularMatrixError
 from controllers.pseudospectral.nodes import (
@@ -53,6 +53,7 @@ STATUS_MESSAGES = {
 
 # A converged step that is this much larger than the smallest one seen is diverging.
 _DIVERGENCE_GROWTH = 1e6
+_NO_CURVATURE = (np.zeros((0, 0, 0)),) * 3  # the paper's iteration drops the curvature term
 
 
 @dataclass(repr=False)
@@ -238,15 +239,9 @@ def _terminal_cost(problem, x_final):
     return 0.5 * miss @ problem.terminal_weight @ miss
 
 
-def _solve_positive_definite(matrices, rhs):
-    """matrices^-1 rhs for a batch of symmetric matrices; None if one is not positive definite."""
-    if matrices.shape[-1] == 1:
-        return rhs / matrices if np.all(matrices > 0.0) else None
-    try:
-        np.linalg.cholesky(matrices)
-    except np.linalg.LinAlgError:
-        return None
-    return np.linalg.solve(matrices, rhs)
+def _all_float64(*arrays):
+    """Whether the kernels take these callback outputs (float64 arrays; else the reference)."""
+    return all(isinstance(v, np.ndarray) and v.dtype == np.float64 for v in arrays)
 
 
 def _tail_ratio(grid, values):
@@ -269,6 +264,7 @@ def solve_ocp(
     max_iter: int = 100,
     terminal_costate: str = "exact",
     max_tail_ratio: float = 0.25,
+    use_kernels: bool = True,
 ) -> OCPResult:
     """Solve an optimal control problem on [t0, t0 + T] by pseudospectral collocation.
 
@@ -304,6 +300,10 @@ def solve_ocp(
         its largest coefficient. A polynomial that resolves a smooth trajectory has a tail
         orders of magnitude smaller; the paper's iteration at N = 20 settles on an aliased,
         oscillating fixed point whose tail is as large as its head.
+    use_kernels : bool
+        Run each iteration's node-local elimination, condensed assembly and back-substitution
+        as compiled kernels (:mod:`controllers.pseudospectral.kernels`) when the callbacks
+        return float64 arrays (default); False runs the numpy reference.
 
     Returns
     -------
@@ -331,10 +331,9 @@ def solve_ocp(
         max_tail_ratio=max_tail_ratio,
     )
     x0, t0 = _check_inputs(problem, x0, t0, options)
-    n, m, horizon = problem.n_states, problem.n_controls, problem.horizon
+    n, horizon = problem.n_states, problem.horizon
     key = (int(degree), float(alpha), float(beta), horizon)
     grid = _grid(*key)
-    k = int(degree) + 1
     t = t0 + 0.5 * horizon * (grid.nodes + 1.0)
     references = problem.check_outputs("references", None, None, t)
     x_desired, u_desired = (np.asarray(v, dtype=float) for v in references)
@@ -345,10 +344,6 @@ def solve_ocp(
     q, cross, r = problem.Q, problem.cross_weight, problem.R
     # r_x = dx Q^T + du N^T and r_u = dx N + du R^T in one product.
     running_weight = np.block([[q.T, cross], [cross.T, r.T]])
-    if method == "ql":
-        g_xx = np.broadcast_to(q, (k, n, n))
-        g_xu = np.broadcast_to(cross, (k, n, m))
-        g_uu = np.broadcast_to(r, (k, m, m))
     terminal_scale = 0.5 if terminal_costate == "paper" else 1.0
     terminal_block = terminal_scale * (
         problem.terminal_map.T @ problem.terminal_weight @ problem.terminal_map
@@ -357,7 +352,6 @@ def solve_ocp(
         problem.terminal_map.T @ problem.terminal_weight @ problem.terminal_target
     )
     system = None
-    ones = np.ones((k, 1))
     step_norms = []
     status = 1
     iterations = 0
@@ -372,40 +366,28 @@ def solve_ocp(
         a, b = problem.check_outputs("jacobians", x, u, t)
         if system is None or not system.layout.holds(a, b):
             layout = _condensed(*key, n, kinematic_pairs(a, b))
-            system = layout.bind(terminal_block, terminal_rhs, x0)
-        gradient = np.concatenate([x - x_desired, u - u_desired], axis=1) @ running_weight
-        r_x, r_u = gradient[:, :n], gradient[:, n:]
+            system = layout.bind(terminal_block, terminal_rhs, x0, use_kernels=use_kernels)
+        curvature = _NO_CURVATURE
         if method == "newton":
-            h_xx, h_xu, h_uu = problem.check_outputs("lagrangian_hessian", x, u, t, lam)
-            g_xx, g_xu, g_uu = q + h_xx, cross + h_xu, r + h_uu
-        # solved = G_uu^-1 [B^T, G_xu^T, r_u]; products = [B; G_xu] solved, node by node.
-        stacked = np.concatenate(
-            [np.swapaxes(b, 1, 2), np.swapaxes(g_xu, 1, 2), r_u[:, :, None]], 2
+            curvature = problem.check_outputs("lagrangian_hessian", x, u, t, lam)
+        # The control eliminated node by node (A~, W, G^ and the right-hand sides), compiled
+        # for float64 callbacks; the same functions in numpy otherwise.
+        terms = kernels if use_kernels and _all_float64(f, a, b, *curvature) else elimination
+        ok, a_tilde, coupling, g_hat, rhs_x, rhs_lam, solved = terms.stationarity_terms(
+            f, a, b, x, u, x_desired, u_desired, running_weight, q, cross, r, *curvature
         )
-        solved = _solve_positive_definite(g_uu, stacked)
-        if solved is None:
+        if not ok:
             status = 6
             break
-        products = np.concatenate([b, g_xu], axis=1) @ solved
-        # A~ = A - B G_uu^-1 G_xu^T, W = B G_uu^-1 B^T, G^ = G_xx - G_xu G_uu^-1 G_xu^T.
-        a_tilde = a - products[:, :n, n : 2 * n]
-        g_hat = g_xx - products[:, n:, n : 2 * n]
-        rhs_x = f - (a_tilde @ x[:, :, None])[:, :, 0] - products[:, :n, 2 * n]
-        rhs_lam = (g_hat @ x[:, :, None])[:, :, 0] + products[:, n:, 2 * n] - r_x
         try:
-            x_new, lam_new = system.solve(
-                linear_solver, a_tilde, products[:, :n, :n], g_hat, rhs_x, rhs_lam
-            )
+            x_new, lam_new = system.solve(linear_solver, a_tilde, coupling, g_hat, rhs_x, rhs_lam)
         except SingularMatrixError:
             status = 5
             break
-        change = x_new - x
-        # u = u - G_uu^-1 (B^T lam_new + G_xu^T (x_new - x) + r_u)
-        u_new = u - (solved @ np.concatenate([lam_new, change, ones], axis=1)[:, :, None])[:, :, 0]
-        if not np.isfinite(x_new.sum() + lam_new.sum() + u_new.sum()):
+        u_new, step, finite = terms.control_update(u, solved, lam_new, x_new, x)
+        if not finite:
             status = 2
             break
-        step = math.sqrt(np.vdot(change, change))
         step_norms.append(step)
         x, u, lam = x_new, u_new, lam_new
         if step < tol:

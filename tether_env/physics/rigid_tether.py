@@ -7,7 +7,10 @@ State x = (theta, theta', Lambda, Lambda'); primes are d/dtau.
     Lambda'' = Lambda [(theta' + 1)^2 + 3 cos^2(theta) - 1] - u
 
 ``dynamics`` and ``jacobians`` take a batch: x of shape (K, 4), u of shape (K, 1), and accept
-complex input (so that complex-step differentiation of the Jacobians is exact).
+complex input (so that complex-step differentiation of the Jacobians is exact). Real float64
+batches run compiled kernels (:mod:`tether_env.physics.rigid_tether_kernels`, numba); any other
+input runs the numpy reference (``_dynamics_numpy`` and its siblings), which the kernels
+reproduce to rounding.
 :func:`rk4_sample` propagates the state over one sample of constant tension by fixed-step RK4,
 integrating a running cost together with the state; it works component-wise on plain floats
 (fast for one plant) or on arrays of shape (K,) (a batch of plants), and is what the
@@ -18,6 +21,8 @@ import math
 from collections.abc import Callable
 
 import numpy as np
+
+from tether_env.physics import rigid_tether_kernels as kernels
 
 __all__ = [
     "N_STATES",
@@ -36,6 +41,15 @@ N_CONTROLS = 1
 
 def dynamics(x, u, t=None):
     """Right-hand side f(x, u): arrays (K, 4), (K, 1) -> (K, 4). Time-invariant; t is ignored."""
+    if kernels.real_rows(x, u, columns=(4, 1)):
+        xdot = np.empty((x.shape[0], 4))
+        kernels.dynamics_rows(x, u, xdot)
+        return xdot
+    return _dynamics_numpy(x, u)
+
+
+def _dynamics_numpy(x, u):
+    """The numpy reference of :func:`dynamics` (any dtype, broadcasting rows)."""
     xdot = np.empty(np.broadcast_shapes(x.shape, (1, 4)), dtype=np.result_type(x, u))
     xdot[:, 0], xdot[:, 1], xdot[:, 2], xdot[:, 3] = rates(
         x[:, 0], x[:, 1], x[:, 2], x[:, 3], u[:, 0], np.sin, np.cos
@@ -62,6 +76,15 @@ def rates(theta, rate, lam, lam_rate, u, sin=math.sin, cos=math.cos):
 
 def jacobians(x, u, t=None):
     """Analytic (A, B) = (df/dx, df/du) of shapes (K, 4, 4) and (K, 4, 1)."""
+    if kernels.real_rows(x, u, columns=(4, 1)):
+        a, b = np.zeros((x.shape[0], 4, 4)), np.zeros((x.shape[0], 4, 1))
+        kernels.jacobian_rows(x, a, b)
+        return a, b
+    return _jacobians_numpy(x, u)
+
+
+def _jacobians_numpy(x, u):
+    """The numpy reference of :func:`jacobians`."""
     theta, rate, lam, lam_rate = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
     s, c = np.sin(theta), np.cos(theta)
     orbit_rate = rate + 1.0
@@ -86,6 +109,16 @@ def lagrangian_hessian(x, u, t, lam):
 
     Only theta'' and Lambda'' are nonlinear, and u enters linearly, so H_xu = H_uu = 0.
     """
+    if kernels.real_rows(x, u, lam, columns=(4, 1, 4)):
+        k = x.shape[0]
+        h = np.zeros((k, 4, 4))
+        kernels.lagrangian_hessian_rows(x, lam, h)
+        return h, np.zeros((k, 4, 1)), np.zeros((k, 1, 1))
+    return _lagrangian_hessian_numpy(x, u, lam)
+
+
+def _lagrangian_hessian_numpy(x, u, lam):
+    """The numpy reference of :func:`lagrangian_hessian`."""
     theta, rate, lam_len, lam_rate = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
     mu_rate, mu_len_rate = lam[:, 1], lam[:, 3]
     s2, c2 = np.sin(2.0 * theta), np.cos(2.0 * theta)

@@ -62,3 +62,18 @@ def test_a_non_editable_install_loads_shipped_agents_from_any_directory(tmp_path
 def _mkdir(path: Path) -> Path:
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def test_runtime_requirements_are_ranges_and_the_formatter_is_pinned():
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    runtime = {_name(r): r for r in project["dependencies"]}
+    assert {"jsbsim", "numba", "torch"} <= set(runtime)  # both plants and the kernels
+    assert not [r for r in runtime.values() if "==" in r]  # no exact pin imposed on a user
+    dev = {_name(r): r for r in project["optional-dependencies"]["dev"]}
+    assert "==" in dev["ruff"]  # `make test` runs its formatter check
+
+
+def _name(requirement: str) -> str:
+    return requirement.split(";")[0].split("[")[0].split("=")[0].split(">")[0].split("<")[0].strip()

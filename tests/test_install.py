@@ -77,3 +77,21 @@ def test_runtime_requirements_are_ranges_and_the_formatter_is_pinned():
 
 def _name(requirement: str) -> str:
     return requirement.split(";")[0].split("[")[0].split("=")[0].split(">")[0].split("<")[0].strip()
+
+
+def test_make_without_a_suitable_python_names_the_version_it_needs(tmp_path):
+    bin_dir = _mkdir(tmp_path / "bin")
+    for tool in ("make", "sh"):
+        (bin_dir / tool).symlink_to(shutil.which(tool))
+    old = bin_dir / "python3"  # an interpreter that is too old
+    old.write_text("#!/bin/sh\nexit 1\n")
+    old.chmod(0o755)
+    for name in ("Makefile", "pyproject.toml"):
+        shutil.copy(ROOT / name, tmp_path / name)
+    done = subprocess.run(
+        ["make", "bootstrap"],
+        cwd=tmp_path, env={"PATH": str(bin_dir)}, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode != 0
+    assert "needs Python >= 3.11" in done.stderr and "PYTHON=" in done.stderr
+    assert not (tmp_path / ".venv").exists()

@@ -2,9 +2,10 @@
 
 Every shipped run must load, act on the environment it was trained on (its configured
 environment-side wrappers applied: the F-15's privileged layout, the filter's estimates) and
-reproduce the evaluation it recorded at the end of training. "Beats a random policy" is asserted
-for the best training seed of each algorithm and environment, not for every seed: a seed that
-never learned (reported in the README) is shipped as the evidence of it.
+reproduce the evaluation it recorded at the end of training, as far as another machine reproduces
+it (the replay references measured with one-ulp perturbations, see agents.benchmark.spread). "Beats a
+random policy" is asserted for the best training seed of each algorithm and environment, not for
+every seed: a seed that never learned (reported in the README) is shipped as the evidence of it.
 """
 
 import csv
@@ -24,6 +25,7 @@ RIGID = "tether_env/RigidTetherRetrieval-v0"
 FLEXIBLE = "tether_env/FlexibleTetherRetrieval-v0"
 F15 = "tether_env/F15Fault-v0"
 RUNS = sorted(path.parent for path in PRETRAINED_DIR.glob("**/seed*/model.zip"))
+REFERENCES = PRETRAINED_DIR / "replay_references.json"
 
 
 def _metadata(run: Path) -> dict:
@@ -68,9 +70,52 @@ def test_three_training_seeds_per_algorithm_and_environment():
         assert len(seeds["filter", "ppo", env_id]) >= 3, env_id
 
 
+def _name(run: Path) -> str:
+    return "/".join(run.relative_to(PRETRAINED_DIR).parts)
+
+
+def _references() -> dict:
+    """The replay references of the shipped runs, written by
+    ``scripts/replay_spread.py --references agents/pretrained/replay_references.json``."""
+    return json.loads(REFERENCES.read_text()) if REFERENCES.exists() else {}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("run", RUNS, ids=lambda r: "/".join(r.relative_to(PRETRAINED_DIR).parts))
+@pytest.mark.parametrize("run", RUNS, ids=_name)
 def test_shipped_run_is_complete_and_reproduces_its_final_evaluation(run):
+    """The final evaluation replayed, as far as another machine reproduces it.
+
+    The closed loop is deterministic, but last-bit differences between machines (BLAS and MKL
+    kernels, library builds) grow along an episode, so the mean cost recorded in
+    evaluations.csv (6 significant digits) is only reproduced to a tolerance, and each step
+    only while those differences stay small. Both were measured with
+    ``scripts/replay_spread.py --references agents/pretrained/replay_references.json``
+    (agents.benchmark.spread): every evaluation seed replayed with the start state moved by one float64
+    ulp (components 0 and 1) and the first action by +-1 float32 ulp (the agents act in
+    float32; a different matrix-product kernel changes an action's last bit first). Separately,
+    whole evaluations were replayed in subprocesses with OPENBLAS_CORETYPE=Haswell /
+    Sandybridge / Prescott (threadpoolctl confirmed the kernel; SkylakeX is an illegal
+    instruction on this AMD EPYC), MKL_ENABLE_INSTRUCTIONS=AVX2 / SSE4_2 and
+    MKL_CBWR=COMPATIBLE. Observed: the OpenBLAS and MKL instruction switches move episode costs
+    by at most 3e-11 relative; MKL_CBWR=COMPATIBLE (another MKL code path, as on another CPU)
+    by up to 1.3e-6, as much as one float32 ulp of the first action (1.9e-6). Over the 33
+    shipped runs the perturbed means span at most 2.4e-6 of the mean (2e-5 for one episode),
+    and no run's evaluation is chaotic; this machine's replay differs from the recorded means
+    by at most 3.8e-6, the recorded rounding.
+
+    So the check is twofold, every figure read from the reference file of that measurement:
+
+    - the first evaluation seed's per-step costs agree with the recorded ones to
+      ``prefix_rtol`` = 1e-4 over the recorded prefix: the steps (1 to 100, median 100) on
+      which every perturbed replay stayed within 1e-6, a margin of 100; another agent (a
+      different seed's model.zip) is off by a factor 8-9 at the first step;
+    - the mean cost agrees with the recorded one to ``cost_rtol``: 5e-6 (half a unit of the
+      sixth digit, relative) plus 10 times the run's measured relative spread of the mean
+      (5.0e-6 to 2.9e-5 over the runs); another agent's mean is off by 45-59 %.
+
+    The test passes with MKL_CBWR=COMPATIBLE set (every run), and with
+    OPENBLAS_CORETYPE=Sandybridge or ATEN_CPU_CAPABILITY=default (the tether runs).
+    """
     from agents.training import load_agent
 
     metadata = _metadata(run)
@@ -79,12 +124,16 @@ def test_shipped_run_is_complete_and_reproduces_its_final_evaluation(run):
     assert (run / "vecnormalize.pkl").exists()
     timesteps, recorded = _last_evaluation(run)
     assert timesteps == metadata["timesteps"]
-    # The final evaluation replayed: the agent, its frozen normalisation and the env are
-    # deterministic, so its mean cost (written with 6 significant digits) is reproduced.
+    reference = _references()[_name(run)]
     env = _env(metadata)
     agent = load_agent(run)
-    costs = [-rollout(env, agent, seed=seed).episode_return for seed in metadata["eval_seeds"]]
-    assert float(f"{np.mean(costs):.6g}") == pytest.approx(recorded, rel=1e-9)
+    episodes = {seed: rollout(env, agent, seed=seed) for seed in metadata["eval_seeds"]}
+    prefix = np.asarray(reference["step_costs"])
+    assert len(prefix) >= 1
+    replayed = -np.asarray(episodes[reference["eval_seed"]].rewards)[: len(prefix)]
+    np.testing.assert_allclose(replayed, prefix, rtol=reference["prefix_rtol"], atol=0)
+    mean = np.mean([-episode.episode_return for episode in episodes.values()])
+    assert mean == pytest.approx(recorded, rel=reference["cost_rtol"])
 
 
 def _best_runs():
@@ -98,9 +147,7 @@ def _best_runs():
     return sorted(run for run, _ in best.values())
 
 
-@pytest.mark.parametrize(
-    "run", _best_runs(), ids=lambda r: "/".join(r.relative_to(PRETRAINED_DIR).parts)
-)
+@pytest.mark.parametrize("run", _best_runs(), ids=_name)
 def test_best_training_seed_beats_a_random_policy(run):
     from agents.training import load_agent
 

@@ -3,8 +3,8 @@
 Every shipped run must load, act on the environment it was trained on (its configured
 environment-side wrappers applied: the F-15's privileged layout, the filter's estimates) and
 reproduce the evaluation it recorded at the end of training, as far as another machine reproduces
-it (the replay references measured with one-ulp perturbations, see agents.benchmark.spread). "Beats a
-random policy" is asserted for the best training seed of each algorithm and environment, not for
+it (the replay references measured with one-ulp perturbations, see agents.benchmark.spread).
+"Beats a random policy" is asserted for the best training seed of each algorithm and environment, not for
 every seed: a seed that never learned (reported in the README) is shipped as the evidence of it.
 """
 
@@ -90,8 +90,8 @@ def test_shipped_run_is_complete_and_reproduces_its_final_evaluation(run):
     evaluations.csv (6 significant digits) is only reproduced to a tolerance, and each step
     only while those differences stay small. Both were measured with
     ``scripts/replay_spread.py --references agents/pretrained/replay_references.json``
-    (agents.benchmark.spread): every evaluation seed replayed with the start state moved by one float64
-    ulp (components 0 and 1) and the first action by +-1 float32 ulp (the agents act in
+    (agents.benchmark.spread): every evaluation seed replayed with the start state moved by one
+    float64 ulp (components 0 and 1) and the first action by +-1 float32 ulp (the agents act in
     float32; a different matrix-product kernel changes an action's last bit first). Separately,
     whole evaluations were replayed in subprocesses with OPENBLAS_CORETYPE=Haswell /
     Sandybridge / Prescott (threadpoolctl confirmed the kernel; SkylakeX is an illegal

@@ -4,8 +4,9 @@ Every shipped run must load, act on the environment it was trained on (its confi
 environment-side wrappers applied: the F-15's privileged layout, the filter's estimates) and
 reproduce the evaluation it recorded at the end of training, as far as another machine reproduces
 it (the replay references measured with one-ulp perturbations, see agents.benchmark.spread).
-"Beats a random policy" is asserted for the best training seed of each algorithm and environment, not for
-every seed: a seed that never learned (reported in the README) is shipped as the evidence of it.
+"Beats a random policy" is asserted for the best training seed of each algorithm and
+environment, not for every seed: a seed that never learned (reported in the README) is shipped
+as the evidence of it.
 """
 
 import csv

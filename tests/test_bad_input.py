@@ -23,7 +23,8 @@ from controllers.filters import (
 from controllers.pseudospectral import OptimalControlProblem, solve_ocp
 from controllers.rhc import PersistentFallbackWarning
 from controllers.tether import tether_rhc
-from tether_env.envs.f15_fault import F15FaultEnv, F15FaultVectorEnv
+from tether_env.envs.f15_fault import F15FaultEnv
+from tether_env.envs.f15_fault_vector import F15FaultVectorEnv
 from tether_env.envs.flexible_tether import FlexibleTetherRetrievalEnv
 from tether_env.envs.rigid_tether import RigidTetherRetrievalEnv, RigidTetherRetrievalVectorEnv
 from tether_env.envs.validation import ResetNeeded

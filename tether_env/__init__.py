@@ -26,5 +26,5 @@ register(
 register(
     id="tether_env/F15Fault-v0",
     entry_point="tether_env.envs.f15_fault:F15FaultEnv",
-    vector_entry_point="tether_env.envs.f15_fault:F15FaultVectorEnv",
+    vector_entry_point="tether_env.envs.f15_fault_vector:F15FaultVectorEnv",
 )

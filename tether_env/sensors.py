@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tether_env.sensor_kernels import measure_rows
+
 __all__ = ["Sensor", "SensorBank", "SensorSuite"]
 
 
@@ -92,12 +94,21 @@ class SensorSuite:
 
 
 class SensorBank:
-    """One :class:`SensorSuite` per environment of a batch, measured with array operations.
+    """One :class:`SensorSuite` per environment of a batch, measured by one compiled kernel.
 
     Environment ``i`` reset with a seed sequence draws exactly what ``SensorSuite.reset`` and
     successive ``SensorSuite.measure`` calls with that seed sequence draw: the same spawned
     stream per sensor and the same sample times. Noise is drawn from each stream ``block``
-    samples at a time (the same numbers, in the same order, as one draw per sample).
+    samples at a time (the same numbers, in the same order, as one draw per sample); a block is
+    drawn as soon as the previous one is used up, which changes no stream's order.
+
+    Parameters
+    ----------
+    sensors : sequence of Sensor
+    num_envs : int
+        Rows of the bank, one per environment.
+    block : int
+        Noise samples drawn from each stream at a time.
     """
 
     def __init__(self, sensors, num_envs: int, block: int = 256):
@@ -111,10 +122,17 @@ class SensorBank:
         for sensor in self.sensors:
             self.slices.append(slice(start, start + sensor.size))
             start += sensor.size
+        self._sensor_of = np.repeat(np.arange(n), [s.size for s in self.sensors])
+        self._channels = np.stack(
+            [np.concatenate(self.suite._bias), np.concatenate(self.suite._std)]
+        )
+        # 1 / rate (the interval Python computes), 0 for a sensor sampled at every call.
+        self._period = np.array(
+            [0.0 if s.rate_hz is None else 1.0 / s.rate_hz for s in self.sensors]
+        )
         self._rngs = [[None] * n for _ in range(num_envs)]
-        self._noise = [np.zeros((num_envs, block, s.size)) for s in self.sensors]
-        self._count = np.full((num_envs, n), -1, dtype=np.int64)
-        self._block_start = np.zeros((num_envs, n), dtype=np.int64)
+        self._noise = np.zeros((num_envs, block, self.suite.size))
+        self._position = np.zeros((num_envs, n), dtype=np.int64)
         self._next_sample_t = np.full((num_envs, n), np.inf)
         self._held = np.full((num_envs, self.suite.size), np.nan)
         self.fresh = np.zeros((num_envs, n), dtype=bool)
@@ -122,12 +140,16 @@ class SensorBank:
     def reset(self, env: int, seed_sequence: np.random.SeedSequence):
         """Spawn environment ``env``'s generators (as SensorSuite.reset) and forget its samples."""
         self._rngs[env] = [np.random.default_rng(s) for s in seed_sequence.spawn(len(self.sensors))]
-        for i, sensor in enumerate(self.sensors):
-            self._noise[i][env] = self._rngs[env][i].standard_normal((self.block, sensor.size))
-        self._count[env] = -1
-        self._block_start[env] = 0
+        for i in range(len(self.sensors)):
+            self._refill(env, i)
         self._next_sample_t[env] = -np.inf
         self._held[env] = np.nan
+
+    def _refill(self, env: int, i: int) -> None:
+        """The next ``block`` samples of environment ``env``'s stream of sensor ``i``."""
+        size = self.sensors[i].size
+        self._noise[env, :, self.slices[i]] = self._rngs[env][i].standard_normal((self.block, size))
+        self._position[env, i] = 0
 
     def measure(self, truth: dict, t, envs) -> np.ndarray:
         """Measurements of the environments ``envs`` at their times ``t``.
@@ -135,27 +157,35 @@ class SensorBank:
         ``truth[name]`` has shape (len(envs), size) or (len(envs),); returns (len(envs), size).
         """
         envs = np.asarray(envs)
-        t = np.asarray(t, dtype=float)
-        for i, sensor in enumerate(self.sensors):
-            due = t >= self._next_sample_t[envs, i] - 1e-12
-            self.fresh[envs, i] = due
-            if not due.any():
-                continue
-            rows = envs[due]
-            self._count[rows, i] += 1
-            local = self._count[rows, i] - self._block_start[rows, i]
-            for j in np.flatnonzero(local >= self.block):
-                env = rows[j]
-                self._noise[i][env] = self._rngs[env][i].standard_normal((self.block, sensor.size))
-                self._block_start[env, i] += self.block
-                local[j] -= self.block
-            true = np.asarray(truth[sensor.name], dtype=float).reshape(len(envs), sensor.size)
-            noise = self._noise[i][rows, local]
-            self._held[rows, self.slices[i]] = (
-                true[due] + self.suite._bias[i] + self.suite._std[i] * noise
-            )
-            if sensor.rate_hz is not None:
-                self._next_sample_t[rows, i] = (
-                    np.maximum(self._next_sample_t[rows, i], t[due]) + 1.0 / sensor.rate_hz
-                )
-        return self._held[envs].copy()
+        rows = [
+            np.asarray(truth[s.name], dtype=float).reshape(len(envs), s.size) for s in self.sensors
+        ]
+        return self.measure_rows(np.concatenate(rows, axis=1), t, envs)
+
+    def measure_rows(self, truth, t, envs) -> np.ndarray:
+        """As :meth:`measure` with the truth as one array.
+
+        Parameters
+        ----------
+        truth : ndarray, shape (len(envs), size)
+            True values of every channel, in the order of the concatenated measurement.
+        t : array_like, shape (len(envs),)
+        envs : array_like of int, shape (len(envs),)
+            Rows of the bank (distinct).
+
+        Returns
+        -------
+        ndarray, shape (len(envs), size)
+        """
+        envs = np.ascontiguousarray(envs, dtype=np.int64)
+        t = np.ascontiguousarray(t, dtype=np.float64)
+        truth = np.ascontiguousarray(truth, dtype=np.float64)
+        out = np.empty_like(truth)
+        used_up = measure_rows(
+            truth, t, envs, self._sensor_of, self._channels, self._period, self._noise,
+            self._held, self._position, self._next_sample_t, self.fresh, out,
+        )  # fmt: skip
+        if used_up:
+            for env, i in np.argwhere(self._position[envs] == self.block):
+                self._refill(envs[env], i)
+        return out

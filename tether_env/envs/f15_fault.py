@@ -5,19 +5,18 @@ from collections.abc import Sequence
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.utils import seeding
-from gymnasium.vector import AutoresetMode, VectorEnv
 
+from tether_env.envs.f15_fault_kernels import REASONS, cost_and_envelope
 from tether_env.envs.f15_render import F15Renderer
 from tether_env.envs.validation import (
     ResetNeeded,
     check_reset_options,
     numeric_array,
-    positive_integer,
     real_number,
 )
 from tether_env.faults import SENSOR_FAULTS, FaultSchedule
 from tether_env.physics.f15 import (
+    MEASUREMENT_NAMES,
     SURFACE_NAMES,
     F15Plant,
     euler_from_quaternion,
@@ -31,7 +30,6 @@ __all__ = [
     "TRACKING_ERROR_SCALE",
     "TRACKING_ERROR_WEIGHT",
     "F15FaultEnv",
-    "F15FaultVectorEnv",
     "action_to_command",
     "command_to_action",
 ]
@@ -49,6 +47,7 @@ ACTION_WEIGHT = 0.01
 _STATE_BOUND = np.array(
     [1e8, 1e8, 1e6, 5e3, 5e3, 5e3, 1, 1, 1, 1, 50, 50, 50, 1, 1, 1, 1, 1, 1], dtype=float
 )
+_PRIVILEGED = ("state", "fault", "fault_parameters")
 _SENSOR_BOUND = {
     "airspeed": (0.0, 5e3),
     "alpha": (-np.pi, np.pi),
@@ -58,6 +57,9 @@ _SENSOR_BOUND = {
     "altitude": (-1e5, 1e6),
     "specific_force": (-1e4, 1e4),
 }
+
+
+_ACTION_OF_CONTROL = np.array([0, 0, 1, 2, 3])  # the action driving each of the 5 controls
 
 
 def _surface_scales(plant):
@@ -74,13 +76,23 @@ def action_to_command(action, plant: F15Plant):
     (so action 0 is zero deflection and ±1 the limits; the stabilator's -1..+1 is -26°..+15°);
     the throttle maps -1..1 onto 0..1. The stabilator command drives both halves.
     """
-    a = np.asarray(action, dtype=float)
+    return _to_command(np.asarray(action, dtype=float), _command_scales(plant))
+
+
+def _command_scales(plant):
+    """Deflection per unit action below and above zero of each of the 5 controls (the
+    throttle's unused), the stabilator's twice: the scales :func:`_to_command` takes."""
     low, high = _surface_scales(plant)
-    surfaces = np.where(a[..., :3] < 0, a[..., :3] * low, a[..., :3] * high)
-    throttle = 0.5 * (a[..., 3] + 1.0)
-    return np.concatenate(
-        [surfaces[..., :1], surfaces[..., :1], surfaces[..., 1:], throttle[..., None]], axis=-1
-    )
+    return low[[0, 0, 1, 2, 0]], high[[0, 0, 1, 2, 0]]
+
+
+def _to_command(a, scales):
+    """:func:`action_to_command` of float actions with the scales of :func:`_command_scales`."""
+    low, high = scales
+    spread = a[..., _ACTION_OF_CONTROL]
+    command = np.where(spread < 0, spread * low, spread * high)
+    command[..., 4] = 0.5 * (a[..., 3] + 1.0)
+    return command
 
 
 def command_to_action(command, plant: F15Plant):
@@ -117,7 +129,7 @@ class _Episode:
         self.bank, self.index = bank, index
         self.layout = sensor_layout(bank.sensors)
         self.schedule = _fault_schedule(faults, self.layout, config["surface_limits"])
-        self._next_event = 0.0
+        self._next_event = self._next_change = 0.0
         self.corrupts_sensors = any(f.kind in SENSOR_FAULTS for f in self.schedule.faults)
 
     def reset(self, np_random, trim):
@@ -138,40 +150,44 @@ class _Episode:
         return x
 
     def update_faults(self, t, x):
-        """Fault state at time t, in effect from t on: sets ``fault_state`` and the plant's p.
+        """Fault state at time t, in effect from t on: sets ``fault_state`` and the plant's p,
+        and the faults' description for ``info``.
 
-        The state only changes at an onset or a clearance, so it is recomputed only then.
+        Both only change at an onset or a clearance, so they are recomputed only then: the
+        state from the first time t with ``t >= event - 1e-12``, the description (whose
+        activity is ``onset <= t + 1e-12 < end``) from the first with ``t + 1e-12 >= event``.
         """
         if t == 0.0 or t >= self._next_event - 1e-12:
             fs = self.fault_state = self.schedule.state(t, x[15:19])
             self.p = np.concatenate([fs.k, fs.b, fs.wing_damage])
             self._next_event = self.schedule.next_event(t)
+            self._surfaces = (
+                dict(zip(SURFACE_NAMES, fs.k.tolist(), strict=True)),
+                dict(zip(SURFACE_NAMES, fs.b.tolist(), strict=True)),
+            )
+        if t == 0.0 or t + 1e-12 >= self._next_change:
+            self._described = self.schedule.describe(t)
+            self._next_change = self.schedule.next_event(t)
 
-    def observe(self, x, measured, t):
-        """Observation from the state and this environment's row of the sensor bank."""
-        fresh = self.bank.fresh[self.index]
-        if self.corrupts_sensors:
-            measured, self.fresh, self.valid = self.schedule.corrupt(measured, fresh, t)
-        else:
-            self.fresh, self.valid = fresh.copy(), np.ones(len(fresh), dtype=bool)
-        if self.config["observation"] == "state":
-            return np.clip(x, -_STATE_BOUND, _STATE_BOUND)
-        low, high = self.config["obs_bounds"]
-        return np.clip(measured, low, high)
+    def faults_info(self) -> dict:
+        """``info["fault"]``, new containers each call (an info is the caller's to keep)."""
+        k, b = self._surfaces
+        return {
+            "k": k.copy(),
+            "b": b.copy(),
+            "wing_damage": self.fault_state.wing_damage,
+            "faults": tuple([d.copy() for d in self._described]),
+        }
 
     def info(self, x, t, command, termination_reason, step_cost):
-        fs = self.fault_state
+        """The step's ``info`` (see :class:`F15FaultEnv`), sensor flags from the last
+        observation."""
         return {
             "time": t,
             "state": x.copy(),
-            "privileged": ("state", "fault", "fault_parameters"),
+            "privileged": _PRIVILEGED,
             "fault_parameters": self.p.copy(),
-            "fault": {
-                "k": dict(zip(SURFACE_NAMES, fs.k.tolist(), strict=True)),
-                "b": dict(zip(SURFACE_NAMES, fs.b.tolist(), strict=True)),
-                "wing_damage": fs.wing_damage,
-                "faults": self.schedule.describe(t),
-            },
+            "fault": self.faults_info(),
             "command": command,
             "sensor_fresh": self.fresh.copy(),
             "sensor_valid": self.valid.copy(),
@@ -379,6 +395,7 @@ class F15FaultEnv(gym.Env):
         roll0, pitch0, _ = euler_from_quaternion(self.trim.x[6:10])
         self._trim_attitude = (float(roll0[0]), float(pitch0[0]))
         self._bank, self._bank_index = SensorBank(suite, 1), 0
+        self._step_constants = _StepConstants(self)
         self._episode = None
         self._renderer = None
         self.x = None
@@ -394,6 +411,7 @@ class F15FaultEnv(gym.Env):
 
     # ------------------------------------------------------------------ shared with the vector env
     def _command(self, t):
+        """Roll, pitch, altitude and airspeed commanded at time t."""
         c = self.config
         roll0, pitch0 = self._trim_attitude
         return np.array(
@@ -423,7 +441,9 @@ class F15FaultEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.x, y = self._start(self._begin(options))
-        obs = _observe([self], self.x[None], y[None])[0]
+        obs, fresh, valid = _observe([self], self.x[None], y[None])
+        obs = obs[0]
+        self._episode.fresh, self._episode.valid = fresh[0], valid[0]
         self._history = [(self.t, self.x.copy())]
         info = self._episode.info(self.x, self.t, self._command(self.t), None, 0.0)
         return obs, info
@@ -437,18 +457,23 @@ class F15FaultEnv(gym.Env):
             )
         action = _checked_actions(action, (4,))
         action = np.clip(action, -1.0, 1.0)
-        u = action_to_command(action, self.plant)
-        x, y = self._advance(u, self._episode.p)
+        u = _to_command(action, self._step_constants.command_scales)
+        episode = self._episode
+        x, y = self._advance(u, episode.p)
         self.x = x
         self.steps += 1
         self.t = self.steps * self.dt
-        obs, reward, terminated, truncated, infos = _finish([self], x[None], y[None], action[None])
-        self._episode_over = bool(terminated[0] or truncated[0])
+        obs, reward, terminated, truncated, parts = _finish([self], x[None], y[None], action[None])
+        commands, reasons, step_cost, fresh, valid = parts
+        episode.fresh, episode.valid = fresh[0], valid[0]
+        info = episode.info(x, self.t, commands[0], reasons[0], float(step_cost[0]))
+        terminated, truncated = bool(terminated[0]), bool(truncated[0])
+        self._episode_over = terminated or truncated
         if self.render_mode is not None:
             self._history.append((self.t, x.copy()))
         if self.render_mode == "human":
             self.render()
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), infos[0]
+        return obs[0], float(reward[0]), terminated, truncated, info
 
     # ------------------------------------------------------------------ the truth plant
     # Hooks that a subclass overrides to fly another truth (JSBSim's f15:
@@ -461,10 +486,7 @@ class F15FaultEnv(gym.Env):
     def _advance(self, u, p):
         """Truth state and measurement truth one control period after :attr:`x`, with the
         physical control u held and the fault parameters p."""
-        x = self.x
-        for _ in range(round(self.dt / _PHYSICS_DT)):
-            x = self.plant.step(x, u, p, _PHYSICS_DT)
-        return x, self.plant.h(x, u, p)
+        return self.plant.advance(self.x, u, p, _PHYSICS_DT, round(self.dt / _PHYSICS_DT))
 
     def render(self):
         if self.render_mode is None:
@@ -480,159 +502,120 @@ class F15FaultEnv(gym.Env):
             self._renderer = None
 
 
+class _StepConstants:
+    """What every step of one environment configuration reads, gathered once."""
+
+    def __init__(self, env: F15FaultEnv):
+        config = env.config
+        self.command_scales = _command_scales(env.plant)
+        roll0, pitch0 = env._trim_attitude
+        self.fixed_command = None
+        if not config["roll_command"] and not config["pitch_command"]:
+            self.fixed_command = np.array(
+                [roll0, pitch0, config["altitude_ft"], config["airspeed_fps"]]
+            )
+        self.kernel_constants = np.concatenate(
+            [
+                TRACKING_ERROR_SCALE,
+                TRACKING_ERROR_WEIGHT,
+                env.action_trim,
+                [ACTION_WEIGHT, 75 * _DEG, 45 * _DEG, -10 * _DEG, 30 * _DEG],
+                [config["altitude_ft"] - 2000.0],
+            ]
+        )
+        columns = sensor_truth(np.arange(len(MEASUREMENT_NAMES)))
+        self.truth_columns = np.concatenate(
+            [np.atleast_1d(columns[sensor.name]) for sensor in config["sensors"]]
+        )
+        self.state_observation = config["observation"] == "state"
+        self.obs_bounds = (
+            (-_STATE_BOUND, _STATE_BOUND) if self.state_observation else config["obs_bounds"]
+        )
+
+
 def _checked_actions(actions, shape: tuple) -> np.ndarray:
     """Actions as a float array of ``shape`` (normalised, not clipped); TypeError when not
     numeric, ValueError on a wrong shape (a single env also takes a (1, 4) batch) or a
     non-finite entry."""
-    a = numeric_array(actions, "action")
-    if a.shape != shape and not (a.size == 4 and len(shape) == 1 and a.shape == (1, 4)):
-        raise ValueError(
-            f"action must have shape {shape} (stabilator, aileron, rudder, throttle"
-            f"{' per sub-environment' if len(shape) == 2 else ''}), got shape {a.shape}"
-        )
-    a = a.reshape(shape)
-    if not np.all(np.isfinite(a)):
+    if type(actions) is np.ndarray and actions.shape == shape and actions.dtype.kind == "f":
+        a = actions.astype(float)  # the common case, with numeric_array's result
+    else:
+        a = numeric_array(actions, "action")
+        if a.shape != shape and not (a.size == 4 and len(shape) == 1 and a.shape == (1, 4)):
+            raise ValueError(
+                f"action must have shape {shape} (stabilator, aileron, rudder, throttle"
+                f"{' per sub-environment' if len(shape) == 2 else ''}), got shape {a.shape}"
+            )
+        a = a.reshape(shape)
+    if not np.isfinite(a).all():
         raise ValueError(f"action must be finite, got {a}")
     return a
 
 
-def _finish(envs, x, y, actions):
-    """Observations, rewards, terminations, truncations and infos of environments (of one
-    configuration) whose plants just moved to the rows of x, with measurement truths y."""
+def _commands(envs, times):
+    """Command rows (roll, pitch, altitude, airspeed) of environments of one configuration at
+    their times: :meth:`F15FaultEnv._command` of each."""
+    fixed = envs[0]._step_constants.fixed_command
+    if fixed is not None:
+        return np.repeat(fixed[None], len(envs), axis=0)
     config = envs[0].config
-    commands = np.array([env._command(env.t) for env in envs])
-    step_cost = _cost(y, x, actions, commands, envs[0].action_trim)
-    reasons = _envelope_exceeded(y, x, config["altitude_ft"] - 2000.0)
-    terminated = reasons != ""
+    roll0, pitch0 = envs[0]._trim_attitude
+    commands = np.empty((len(envs), 4))
+    for column, schedule, default in (
+        (0, config["roll_command"], roll0),
+        (1, config["pitch_command"], pitch0),
+    ):
+        value = np.full(len(envs), default)
+        for time, degrees in schedule:
+            value = np.where(times + 1e-12 >= time, degrees * _DEG, value)
+        commands[:, column] = value
+    commands[:, 2], commands[:, 3] = config["altitude_ft"], config["airspeed_fps"]
+    return commands
+
+
+def _finish(envs, x, y, actions):
+    """Observations, rewards, terminations, truncations and the parts of the infos
+    (commands, termination reasons, step costs, sensor freshness and validity) of
+    environments of one configuration whose plants just moved to the rows of x, with
+    measurement truths y; fault states updated to the environments' times."""
+    config = envs[0].config
     times = np.array([env.t for env in envs])
+    commands = _commands(envs, times)
+    step_cost = np.empty(len(envs))
+    codes = np.empty(len(envs), dtype=np.int64)
+    cost_and_envelope(
+        x, y, actions, commands, envs[0]._step_constants.kernel_constants, step_cost, codes
+    )
+    terminated = codes != 0
     # A loss of control also costs this step's cost for every step left, as if the aircraft
     # stayed where it was lost: otherwise ending the episode early would be cheaper than flying
     # on with large errors, and an agent would learn to crash.
     steps_left = np.round((config["episode_time"] - times) / envs[0].dt)
     cost = step_cost + terminated * (config["crash_penalty"] + steps_left * step_cost)
     truncated = ~terminated & (times >= config["episode_time"] - 1e-9)
-    for env, xi in zip(envs, x, strict=True):
-        env._episode.update_faults(env.t, xi)
-    observations = _observe(envs, x, y)
-    infos = [
-        env._episode.info(xi, env.t, command, reason, float(c))
-        for env, xi, command, reason, c in zip(envs, x, commands, reasons, step_cost, strict=True)
-    ]
-    return observations, -cost, terminated, truncated, infos
+    for k, env in enumerate(envs):
+        episode, t = env._episode, env.t
+        if t >= episode._next_event - 1e-12 or t + 1e-12 >= episode._next_change:
+            episode.update_faults(t, x[k])
+    observations, fresh, valid = _observe(envs, x, y, times)
+    reasons = [REASONS[code] for code in codes.tolist()]
+    return observations, -cost, terminated, truncated, (commands, reasons, step_cost, fresh, valid)
 
 
-def _observe(envs, x, y):
-    """Observations of environments sharing one sensor bank, after their plants moved to x."""
+def _observe(envs, x, y, times=None):
+    """Observations, sensor freshness and validity of environments sharing one sensor bank,
+    after their plants moved to x."""
+    constants = envs[0]._step_constants
     bank = envs[0]._bank
-    times = np.array([env.t for env in envs])
-    measured = bank.measure(sensor_truth(y), times, [env._bank_index for env in envs])
-    return np.array(
-        [env._episode.observe(xi, mi, env.t) for env, xi, mi in zip(envs, x, measured, strict=True)]
-    )
-
-
-def _stack_infos(infos):
-    """Batch per-environment infos of identical structure the way VectorEnv does: arrays of
-    the leaves (object arrays for non-numeric ones) and a True ``_key`` mask beside each key."""
-    batched = {}
-    for key, value in infos[0].items():
-        values = [info[key] for info in infos]
-        if isinstance(value, dict):
-            batched[key] = _stack_infos(values)
-        elif isinstance(value, np.ndarray | int | float | bool | np.number):
-            batched[key] = np.array(values)
-        else:
-            batched[key] = np.empty(len(values), dtype=object)
-            batched[key][:] = values
-        batched[f"_{key}"] = np.ones(len(infos), dtype=bool)
-    return batched
-
-
-class F15FaultVectorEnv(VectorEnv):
-    """``num_envs`` copies of :class:`F15FaultEnv` with the plant integrated as one batch.
-
-    Sub-environment i behaves exactly like ``F15FaultEnv`` reset with seed ``seed + i``
-    (faults and sensors stay per environment; the RK4 integration runs on all rows at once).
-    Autoreset follows Gymnasium's default next-step mode: the step after an episode ends resets
-    that environment and returns its first observation with zero reward. Errors as
-    :class:`F15FaultEnv`; ``step`` before ``reset`` raises :class:`ResetNeeded`.
-    """
-
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
-
-    def __init__(self, num_envs: int = 1, **kwargs):
-        if kwargs.get("render_mode") is not None:
-            raise ValueError("the batched F-15 environment does not render")
-        kwargs.pop("render_mode", None)
-        self.num_envs = positive_integer(num_envs, "num_envs")
-        first = F15FaultEnv(**kwargs)
-        self.envs = [first] + [
-            F15FaultEnv(plant=first.plant, **kwargs) for _ in range(num_envs - 1)
-        ]
-        self.plant = first.plant
-        bank = SensorBank(first._bank.sensors, num_envs)
-        for i, env in enumerate(self.envs):
-            env._bank, env._bank_index = bank, i
-        self.single_action_space = first.action_space
-        self.single_observation_space = first.observation_space
-        self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
-        self.observation_space = gym.vector.utils.batch_space(
-            self.single_observation_space, num_envs
-        )
-        self._needs_reset = np.zeros(num_envs, dtype=bool)
-
-    def reset(self, *, seed=None, options=None):
-        if seed is None or isinstance(seed, int | np.integer):
-            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-        observations, infos = [], []
-        for env, s in zip(self.envs, seeds, strict=True):
-            obs, info = env.reset(seed=s, options=options)
-            observations.append(obs)
-            infos.append(info)
-        self._needs_reset[:] = False
-        if seed is not None:
-            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
-        return np.stack(observations), _stack_infos(infos)
-
-    def step(self, actions):
-        if any(env.x is None for env in self.envs):
-            raise ResetNeeded("call reset() before step()")
-        actions = _checked_actions(actions, (self.num_envs, 4))
-        actions = np.clip(actions, -1.0, 1.0)
-        live = ~self._needs_reset
-        u = action_to_command(actions, self.plant)
-        x = np.array([env.x for env in self.envs])
-        p = np.array([env._episode.p for env in self.envs])
-        rows = np.flatnonzero(live)
-        xl, ul, pl = x[rows], u[rows], p[rows]
-        if len(rows):
-            for _ in range(round(self.envs[0].dt / _PHYSICS_DT)):
-                xl = self.plant.step(xl, ul, pl, _PHYSICS_DT)
-            yl = self.plant.h(xl, ul, pl)
-        observations = np.zeros((self.num_envs,) + self.single_observation_space.shape)
-        rewards = np.zeros(self.num_envs)
-        terminated = np.zeros(self.num_envs, dtype=bool)
-        truncated = np.zeros(self.num_envs, dtype=bool)
-        infos = [None] * self.num_envs
-        stepped = [self.envs[i] for i in rows]
-        for env, x_next in zip(stepped, xl, strict=True):
-            env.x = x_next
-            env.steps += 1
-            env.t = env.steps * env.dt
-        if len(rows):
-            obs, rew, term, trunc, step_infos = _finish(stepped, xl, yl, actions[rows])
-            observations[rows], rewards[rows], terminated[rows], truncated[rows] = (
-                obs,
-                rew,
-                term,
-                trunc,
-            )
-            for i, info in zip(rows, step_infos, strict=True):
-                infos[i] = info
-        for i in np.flatnonzero(~live):
-            observations[i], infos[i] = self.envs[i].reset(options=None)
-        infos = _stack_infos(infos)
-        self._needs_reset = terminated | truncated
-        return observations, rewards, terminated, truncated, infos
+    if times is None:
+        times = np.array([env.t for env in envs])
+    rows = np.array([env._bank_index for env in envs])
+    measured = bank.measure_rows(y[:, constants.truth_columns], times, rows)
+    fresh = bank.fresh[rows]
+    valid = np.ones(fresh.shape, dtype=bool)
+    for k, env in enumerate(envs):
+        episode = env._episode
+        if episode.corrupts_sensors:
+            measured[k], fresh[k], valid[k] = episode.schedule.corrupt(measured[k], fresh[k], env.t)
+    low, high = constants.obs_bounds
+    return np.clip(x if constants.state_observation else measured, low, high), fresh, valid

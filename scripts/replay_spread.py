@@ -21,7 +21,7 @@ from pathlib import Path
 
 from agents import benchmark as bench
 from agents.benchmark import spread, spread_report
-from agents.benchmark.pages import command_line, provenance
+from agents.benchmark.pages import command_line, provenance, replace_block
 from agents.training import EVAL_SEEDS
 
 QUICK_RUN = "td3/tether_env_FlexibleTetherRetrieval-v0/seed1"
@@ -56,6 +56,17 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="also write the shipped runs' replay references (tests/test_pretrained.py) here",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--readme",
+        type=Path,
+        default=None,
+        help="rewrite this README's block on the chaotic figures (between its spread markers)",
+    )
+    parser.add_argument(
+        "--summary-only",
+        action="store_true",
+        help="measure nothing: rewrite the README block from <out>/replay_spread.json",
+    )
     return parser.parse_args(argv)
 
 
@@ -107,6 +118,12 @@ def plan(args: argparse.Namespace) -> list[spread.SpreadItem]:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = parse_args(argv)
+    out = Path(args.out)
+    if args.summary_only:
+        if args.readme is None:
+            sys.exit("--summary-only rewrites the README block: give --readme")
+        _write_readme(args.readme, json.loads((out / "replay_spread.json").read_text()))
+        return 0
     items = plan(args)
     results = bench.parallel_map(
         spread_report.measure_item,
@@ -115,7 +132,6 @@ def main(argv=None) -> int:
         progress=not args.no_progress,
         desc="replays",
     )
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = [r["row"] for r in results]
     (out / "replay_spread.md").write_text(spread_report.markdown_report(rows, header(argv)))
@@ -129,7 +145,18 @@ def main(argv=None) -> int:
         }
         Path(args.references).write_text(json.dumps(references, indent=1) + "\n")
         print(f"wrote {args.references}")
+    if args.readme is not None:
+        _write_readme(args.readme, rows)
     return 0
+
+
+def _write_readme(readme: Path, rows: list[dict]) -> None:
+    block = spread_report.readme_summary(rows)
+    text = replace_block(
+        readme.read_text(), block, spread_report.SPREAD_START, spread_report.SPREAD_END
+    )
+    readme.write_text(text)
+    print(f"wrote the chaotic figures into {readme}")
 
 
 if __name__ == "__main__":

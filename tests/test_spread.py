@@ -110,3 +110,14 @@ def test_script_quick_run_writes_the_report(tmp_path):
     assert "- command: `python scripts/replay_spread.py --quick" in text
     assert "- machine: " in text and "torch " in text
     assert RUN in text and "| chaotic |" in text
+
+
+def test_readme_summary_lists_the_chaotic_figures_by_policy_with_their_largest_spread():
+    def row(policy, spread_):
+        return {"env_id": "tether_env/X-v0", "scenario": "nominal", "policy": policy,
+                "relative_range": spread_}  # fmt: skip
+
+    rows = [row("ppo+filter seed 0", 0.02), row("ppo+filter seed 1", 0.4), row("rhc", 3e-7)]
+    text = spread_report.readme_summary(rows)
+    assert "X-v0, nominal, `ppo+filter`: up to 40%" in text
+    assert "`rhc`" not in text and "at most 3.0e-07" in text

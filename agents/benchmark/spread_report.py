@@ -12,6 +12,7 @@ import numpy as np
 
 from agents import benchmark as bench
 from agents.benchmark.spread import (
+    CHAOTIC_THRESHOLD,
     Spread,
     SpreadItem,
     evaluation_of,
@@ -22,6 +23,9 @@ from agents.benchmark.spread import (
 from controllers.evaluation import Episode
 
 __all__ = [
+    "SPREAD_END",
+    "SPREAD_START",
+    "readme_summary",
     "measure_item",
     "PREFIX_RTOL",
     "agreeing_steps",
@@ -160,3 +164,37 @@ def measure_item(item: SpreadItem) -> dict:
     if item.run is not None:
         result["prefix"] = replay_reference(spread)
     return result
+
+
+SPREAD_START = "<!-- spread:start -->"
+SPREAD_END = "<!-- spread:end -->"
+
+
+def readme_summary(rows: Sequence[dict]) -> str:
+    """The README's lines on which figures are chaotic: per environment, scenario and policy
+    (training seeds together), the largest relative range of the perturbed means, for the chaotic
+    ones, and the largest range among the rest."""
+    groups: dict = {}
+    for r in rows:
+        key = (r["env_id"].split("/")[-1], r["scenario"], r["policy"].split(" seed ")[0])
+        groups[key] = max(groups.get(key, 0.0), float(r["relative_range"]))
+    chaotic = {k: v for k, v in groups.items() if v > CHAOTIC_THRESHOLD}
+    stable = max((v for k, v in groups.items() if k not in chaotic), default=math.nan)
+    lines = [
+        "A one-ulp change of the start state or of the first action (what another CPU or BLAS",
+        f"build can make) moves these figures by more than {CHAOTIC_THRESHOLD:.0%}: they are "
+        "chaotic, and a",
+        "table's value is one draw of a spread:",
+        "",
+    ]
+    lines += [
+        f"- {env}, {scenario}, `{policy}`: up to {value:.0%} of a training seed's mean cost"
+        for (env, scenario, policy), value in sorted(chaotic.items())
+    ]
+    lines += [
+        "",
+        f"Every other figure moves by at most {stable:.1e} of its value. Per row:",
+        "[docs/results/replay_spread.md](docs/results/replay_spread.md) "
+        "(`scripts/replay_spread.py`).",
+    ]
+    return "\n".join(lines)

@@ -552,20 +552,20 @@ def _checked_actions(actions, shape: tuple) -> np.ndarray:
     return a
 
 
-def _commands(envs, times):
-    """Command rows (roll, pitch, altitude, airspeed) of environments of one configuration at
-    their times: :meth:`F15FaultEnv._command` of each."""
-    fixed = envs[0]._step_constants.fixed_command
+def _commands(env, times):
+    """Command rows (roll, pitch, altitude, airspeed) at ``times`` (one per row) of environments
+    of ``env``'s configuration: :meth:`F15FaultEnv._command` of each."""
+    fixed = env._step_constants.fixed_command
     if fixed is not None:
-        return np.repeat(fixed[None], len(envs), axis=0)
-    config = envs[0].config
-    roll0, pitch0 = envs[0]._trim_attitude
-    commands = np.empty((len(envs), 4))
+        return np.repeat(fixed[None], len(times), axis=0)
+    config = env.config
+    roll0, pitch0 = env._trim_attitude
+    commands = np.empty((len(times), 4))
     for column, schedule, default in (
         (0, config["roll_command"], roll0),
         (1, config["pitch_command"], pitch0),
     ):
-        value = np.full(len(envs), default)
+        value = np.full(len(times), default)
         for time, degrees in schedule:
             value = np.where(times + 1e-12 >= time, degrees * _DEG, value)
         commands[:, column] = value
@@ -573,49 +573,78 @@ def _commands(envs, times):
     return commands
 
 
+def _judge(env, x, y, actions, times):
+    """Commands, step costs, rewards, terminations, truncations and loss-of-control codes (into
+    :data:`REASONS`) of rows of ``env``'s configuration whose plants just moved to the rows of
+    x (measurement truths y) under the clipped ``actions``, at ``times`` (s, one per row)."""
+    config = env.config
+    commands = _commands(env, times)
+    step_cost = np.empty(len(times))
+    codes = np.empty(len(times), dtype=np.int64)
+    constants = env._step_constants.kernel_constants
+    cost_and_envelope(x, y, actions, commands, constants, step_cost, codes)
+    terminated = codes != 0
+    # A loss of control also costs this step's cost for every step left, as if the aircraft
+    # stayed where it was lost: otherwise ending the episode early would be cheaper than flying
+    # on with large errors, and an agent would learn to crash.
+    steps_left = np.round((config["episode_time"] - times) / env.dt)
+    cost = step_cost + terminated * (config["crash_penalty"] + steps_left * step_cost)
+    truncated = ~terminated & (times >= config["episode_time"] - 1e-9)
+    return commands, step_cost, -cost, terminated, truncated, codes
+
+
 def _finish(envs, x, y, actions):
     """Observations, rewards, terminations, truncations and the parts of the infos
     (commands, termination reasons, step costs, sensor freshness and validity) of
     environments of one configuration whose plants just moved to the rows of x, with
     measurement truths y; fault states updated to the environments' times."""
-    config = envs[0].config
     times = np.array([env.t for env in envs])
-    commands = _commands(envs, times)
-    step_cost = np.empty(len(envs))
-    codes = np.empty(len(envs), dtype=np.int64)
-    cost_and_envelope(
-        x, y, actions, commands, envs[0]._step_constants.kernel_constants, step_cost, codes
+    commands, step_cost, rewards, terminated, truncated, codes = _judge(
+        envs[0], x, y, actions, times
     )
-    terminated = codes != 0
-    # A loss of control also costs this step's cost for every step left, as if the aircraft
-    # stayed where it was lost: otherwise ending the episode early would be cheaper than flying
-    # on with large errors, and an agent would learn to crash.
-    steps_left = np.round((config["episode_time"] - times) / envs[0].dt)
-    cost = step_cost + terminated * (config["crash_penalty"] + steps_left * step_cost)
-    truncated = ~terminated & (times >= config["episode_time"] - 1e-9)
     for k, env in enumerate(envs):
         episode, t = env._episode, env.t
         if t >= episode._next_event - 1e-12 or t + 1e-12 >= episode._next_change:
             episode.update_faults(t, x[k])
     observations, fresh, valid = _observe(envs, x, y, times)
     reasons = [REASONS[code] for code in codes.tolist()]
-    return observations, -cost, terminated, truncated, (commands, reasons, step_cost, fresh, valid)
+    parts = (commands, reasons, step_cost, fresh, valid)
+    return observations, rewards, terminated, truncated, parts
 
 
 def _observe(envs, x, y, times=None):
     """Observations, sensor freshness and validity of environments sharing one sensor bank,
     after their plants moved to x."""
-    constants = envs[0]._step_constants
-    bank = envs[0]._bank
     if times is None:
         times = np.array([env.t for env in envs])
     rows = np.array([env._bank_index for env in envs])
-    measured = bank.measure_rows(y[:, constants.truth_columns], times, rows)
-    fresh = bank.fresh[rows]
+    corrupting = [(k, env._episode) for k, env in enumerate(envs) if env._episode.corrupts_sensors]
+    return _observe_rows(envs[0], x, y, times, rows, corrupting)
+
+
+def _observe_rows(env, x, y, times, rows, corrupting):
+    """Observations, sensor freshness and validity of environments of ``env``'s configuration
+    and sensor bank whose plants moved to the rows of x (measurement truths y).
+
+    Parameters
+    ----------
+    env : F15FaultEnv
+        Any of the environments (their configuration and bank are shared).
+    x, y : ndarray, shapes (K, 19), (K, 13)
+    times : ndarray, shape (K,)
+        Each row's time (s).
+    rows : ndarray of int, shape (K,)
+        Each row's row of the sensor bank.
+    corrupting : sequence of (int, _Episode)
+        The rows (indices into x) whose episode has sensor faults, with that episode.
+    """
+    constants = env._step_constants
+    measured = env._bank.measure_rows(y[:, constants.truth_columns], times, rows)
+    fresh = env._bank.fresh[rows]
     valid = np.ones(fresh.shape, dtype=bool)
-    for k, env in enumerate(envs):
-        episode = env._episode
-        if episode.corrupts_sensors:
-            measured[k], fresh[k], valid[k] = episode.schedule.corrupt(measured[k], fresh[k], env.t)
+    for k, episode in corrupting:
+        measured[k], fresh[k], valid[k] = episode.schedule.corrupt(
+            measured[k], fresh[k], float(times[k])
+        )
     low, high = constants.obs_bounds
     return np.clip(x if constants.state_observation else measured, low, high), fresh, valid

@@ -15,11 +15,13 @@ from tether_env.envs.f15_fault import (  # the step functions both environments 
     _PRIVILEGED,
     F15FaultEnv,
     _checked_actions,
-    _finish,
+    _judge,
+    _observe_rows,
     _to_command,
 )
+from tether_env.envs.f15_fault_kernels import REASONS
 from tether_env.envs.validation import ResetNeeded, positive_integer
-from tether_env.physics.f15 import SURFACE_NAMES
+from tether_env.physics.f15 import PARAMETER_NAMES, STATE_NAMES, SURFACE_NAMES
 from tether_env.sensors import SensorBank
 
 __all__ = ["F15FaultVectorEnv"]
@@ -30,6 +32,10 @@ def _object_array(values) -> np.ndarray:
     array = np.empty(len(values), dtype=object)
     array[:] = values
     return array
+
+
+# info["termination_reason"] of each loss-of-control code: what F15FaultEnv reports.
+_REASON_INFO = _object_array([reason or None for reason in REASONS])
 
 
 def _stack_infos(infos):
@@ -48,40 +54,37 @@ def _stack_infos(infos):
     return batched
 
 
-def _with_masks(leaves: dict, n: int) -> dict:
-    """``leaves`` (nested) with a True ``_key`` mask of n entries after each key."""
+def _mask_count(leaves: dict) -> int:
+    """How many keys ``leaves`` holds, nested ones included."""
+    return sum(1 + (_mask_count(v) if isinstance(v, dict) else 0) for v in leaves.values())
+
+
+def _with_masks(leaves: dict, n: int, count: int | None = None) -> dict:
+    """``leaves`` (nested) with a True ``_key`` mask of n entries after each key.
+
+    Parameters
+    ----------
+    leaves : dict
+        Batched info leaves (nested dicts of arrays of n rows).
+    n : int
+        Entries of each mask.
+    count : int, optional
+        :func:`_mask_count` of ``leaves``, when the caller knows it.
+    """
+    # One allocation for all the masks (an np.ones per mask costs as much as the rest of the
+    # infos); each mask is a row of a block made for this call, so the caller may keep or edit
+    # them.
+    masks = np.ones((_mask_count(leaves) if count is None else count, n), dtype=bool)
+    return _interleave_masks(leaves, iter(masks))
+
+
+def _interleave_masks(leaves: dict, masks) -> dict:
+    """``leaves`` with the next of the iterator ``masks`` after each key, depth first."""
     batched = {}
     for key, value in leaves.items():
-        batched[key] = _with_masks(value, n) if isinstance(value, dict) else value
-        batched[f"_{key}"] = np.ones(n, dtype=bool)
+        batched[key] = _interleave_masks(value, masks) if isinstance(value, dict) else value
+        batched[f"_{key}"] = next(masks)
     return batched
-
-
-def _batched_info_leaves(envs, x, parts) -> dict:
-    """What :func:`_stack_infos` makes of the infos of environments that just stepped (before
-    the masks), built from the batch: their :meth:`_Episode.info` stacked."""
-    commands, reasons, step_cost, fresh, valid = parts
-    episodes = [env._episode for env in envs]
-    p = np.array([episode.p for episode in episodes])
-    # p holds k, then b, then the wing damage: the numbers the per-environment dicts hold.
-    n = len(SURFACE_NAMES)
-    return {
-        "time": np.array([env.t for env in envs]),
-        "state": x.copy(),
-        "privileged": _object_array([_PRIVILEGED] * len(envs)),
-        "fault_parameters": p.copy(),
-        "fault": {
-            "k": {name: p[:, j].copy() for j, name in enumerate(SURFACE_NAMES)},
-            "b": {name: p[:, n + j].copy() for j, name in enumerate(SURFACE_NAMES)},
-            "wing_damage": _object_array([e.fault_state.wing_damage for e in episodes]),
-            "faults": _object_array([tuple([d.copy() for d in e._described]) for e in episodes]),
-        },
-        "command": commands,
-        "sensor_fresh": fresh,
-        "sensor_valid": valid,
-        "termination_reason": _object_array([reason or None for reason in reasons]),
-        "step_cost": step_cost,
-    }
 
 
 def _put_rows(leaves: dict, rows, infos) -> None:
@@ -116,6 +119,11 @@ class F15FaultVectorEnv(VectorEnv):
     next-step mode: the step after an episode ends resets that environment and returns its
     first observation with zero reward. Errors as :class:`F15FaultEnv`; ``step`` before
     ``reset`` raises :class:`ResetNeeded`.
+
+    The batch owns the plant states and fault parameters as (num_envs, 19) and (num_envs, 10)
+    arrays: each sub-environment's ``x`` is a view of its row, its ``t`` and ``steps`` are
+    written back at every step, and what the infos need of its faults (which change only at an
+    onset or a clearance) is copied into the batch when they change.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -140,6 +148,22 @@ class F15FaultVectorEnv(VectorEnv):
             self.single_observation_space, num_envs
         )
         self._needs_reset = np.zeros(num_envs, dtype=bool)
+        self._substeps = round(first.dt / _PHYSICS_DT)
+        self._all_rows = np.arange(num_envs)
+        self._x = np.zeros((num_envs, len(STATE_NAMES)))
+        self._p = np.zeros((num_envs, len(PARAMETER_NAMES)))
+        self._steps = np.zeros(num_envs, dtype=np.int64)
+        # Per row: when its fault state and its faults' description next change, whether it
+        # has sensor faults, its wing damage and description (for the infos).
+        self._next_event = np.zeros(num_envs)
+        self._next_change = np.zeros(num_envs)
+        self._corrupts = np.zeros(num_envs, dtype=bool)
+        self._wing_damage = np.empty(num_envs, dtype=object)
+        self._described = [()] * num_envs
+        self._privileged = _object_array([_PRIVILEGED] * num_envs)
+        self._has_state = np.zeros(num_envs, dtype=bool)
+        self._ready = False  # every row has a state: step may run
+        self._mask_count = None
 
     def reset(self, *, seed=None, options=None):
         if seed is None or isinstance(seed, int | np.integer):
@@ -147,34 +171,42 @@ class F15FaultVectorEnv(VectorEnv):
         else:
             seeds = list(seed)
         observations, infos = [], []
-        for env, s in zip(self.envs, seeds, strict=True):
-            obs, info = env.reset(seed=s, options=options)
-            observations.append(obs)
-            infos.append(info)
+        try:
+            for i, s in enumerate(seeds):
+                obs, info = self.envs[i].reset(seed=s, options=options)
+                self._adopt(i)
+                observations.append(obs)
+                infos.append(info)
+        finally:  # a failed reset leaves the rows reset so far adopted, the others as they were
+            self._ready = bool(self._has_state.all())
         self._needs_reset[:] = False
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
         return np.stack(observations), _stack_infos(infos)
 
     def step(self, actions):
-        envs = self.envs
-        if any(env.x is None for env in envs):
+        if not self._ready:
             raise ResetNeeded("call reset() before step()")
         actions = _checked_actions(actions, (self.num_envs, 4))
         actions = np.clip(actions, -1.0, 1.0)
-        live = ~self._needs_reset
-        rows = np.flatnonzero(live)
-        if len(rows) == self.num_envs:
-            observations, rewards, terminated, truncated, infos = self._step_rows(envs, actions)
+        if not self._needs_reset.any():
+            observations, rewards, terminated, truncated, leaves = self._step_rows(
+                self._all_rows, actions, slice(None)
+            )
+            if self._mask_count is None:  # the infos' keys are the same at every step
+                self._mask_count = _mask_count(leaves)
+            infos = _with_masks(leaves, self.num_envs, self._mask_count)
             self._needs_reset = terminated | truncated
             return observations, rewards, terminated, truncated, infos
+        live = ~self._needs_reset
+        rows = np.flatnonzero(live)
         observations = np.zeros((self.num_envs,) + self.single_observation_space.shape)
         rewards = np.zeros(self.num_envs)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = np.zeros(self.num_envs, dtype=bool)
-        stepped = None
+        leaves = None
         if len(rows):
-            obs, rew, term, trunc, stepped = self._step_rows([envs[i] for i in rows], actions[rows])
+            obs, rew, term, trunc, leaves = self._step_rows(rows, actions[rows], rows)
             observations[rows], rewards[rows], terminated[rows], truncated[rows] = (
                 obs,
                 rew,
@@ -183,38 +215,125 @@ class F15FaultVectorEnv(VectorEnv):
             )
         resets = np.flatnonzero(~live)
         reset_infos = []
-        for i in resets:
-            observations[i], info = envs[i].reset(options=None)
+        for i in resets.tolist():
+            observations[i], info = self.envs[i].reset(options=None)
+            self._adopt(i)
             reset_infos.append(info)
-        if stepped is None:
+        if leaves is None:
             infos = _stack_infos(reset_infos)
         else:
-            leaves = _expanded(_strip_masks(stepped), rows, self.num_envs)
+            leaves = _expanded(leaves, rows, self.num_envs)
             _put_rows(leaves, resets, reset_infos)
             infos = _with_masks(leaves, self.num_envs)
         self._needs_reset = terminated | truncated
         return observations, rewards, terminated, truncated, infos
 
-    def _step_rows(self, envs, actions):
-        """Step the sub-environments ``envs`` (all live) with their clipped actions."""
-        first = envs[0]
+    # ------------------------------------------------------------------ the batch's own state
+    def _adopt(self, i: int) -> None:
+        """Take sub-environment i's state, just reset, into the batch: its ``x`` becomes a
+        view of row i."""
+        env = self.envs[i]
+        self._x[i] = env.x
+        env.x = self._x[i]
+        self._steps[i] = env.steps
+        self._corrupts[i] = env._episode.corrupts_sensors
+        self._adopt_faults(i)
+        self._has_state[i] = True
+
+    def _adopt_faults(self, i: int) -> None:
+        """Copy what the batch keeps of sub-environment i's faults, just (re)computed."""
+        episode = self.envs[i]._episode
+        self._p[i] = episode.p
+        self._next_event[i], self._next_change[i] = episode._next_event, episode._next_change
+        self._wing_damage[i] = episode.fault_state.wing_damage
+        self._described[i] = episode._described
+
+    def _update_faults(self, rows, select, x, times) -> None:
+        """Bring the fault states of the batch rows ``rows`` (selected by ``select``, their
+        plants at x) to ``times``: :func:`tether_env.envs.f15_fault._finish`'s test, made on
+        the whole batch."""
+        due = (times >= self._next_event[select] - 1e-12) | (
+            times + 1e-12 >= self._next_change[select]
+        )
+        for k in np.flatnonzero(due).tolist():
+            i = int(rows[k])
+            self.envs[i]._episode.update_faults(float(times[k]), x[k])
+            self._adopt_faults(i)
+
+    # ------------------------------------------------------------------ one step of some rows
+    def _step_rows(self, rows, actions, select):
+        """Step the batch rows ``rows`` (all live) with their clipped actions: observations,
+        rewards, terminations, truncations and the info leaves (without masks).
+
+        Parameters
+        ----------
+        rows : ndarray of int
+            The rows, ascending.
+        actions : ndarray, shape (len(rows), 4)
+        select : slice or ndarray of int
+            What selects those rows from the batch's arrays: ``rows``, or ``slice(None)`` when
+            they are all of them (views instead of copies).
+        """
+        envs, first = self.envs, self.envs[0]
         u = _to_command(actions, first._step_constants.command_scales)
-        x = np.array([env.x for env in envs])
-        p = np.array([env._episode.p for env in envs])
-        x, y = self.plant.advance(x, u, p, _PHYSICS_DT, round(first.dt / _PHYSICS_DT))
-        for env, x_next in zip(envs, x, strict=True):
-            env.x = x_next
-            env.steps += 1
-            env.t = env.steps * env.dt
-        obs, rewards, terminated, truncated, parts = _finish(envs, x, y, actions)
-        infos = _with_masks(_batched_info_leaves(envs, x, parts), len(envs))
-        return obs, rewards, terminated, truncated, infos
+        x, y = self.plant.advance(self._x[select], u, self._p[select], _PHYSICS_DT, self._substeps)
+        self._x[select] = x
+        steps = self._steps[select] + 1
+        self._steps[select] = steps
+        times = steps * first.dt  # as F15FaultEnv's t = steps * dt, bit for bit
+        for i, s, t in zip(rows.tolist(), steps.tolist(), times.tolist(), strict=True):
+            env = envs[i]
+            env.steps, env.t = s, t
+        commands, step_cost, rewards, terminated, truncated, codes = _judge(
+            first, x, y, actions, times
+        )
+        self._update_faults(rows, select, x, times)
+        corrupting = [
+            (k, envs[rows[k]]._episode) for k in np.flatnonzero(self._corrupts[select]).tolist()
+        ]
+        obs, fresh, valid = _observe_rows(first, x, y, times, rows, corrupting)
+        parts = (commands, codes, step_cost, fresh, valid)
+        leaves = self._info_leaves(rows, select, x, times, parts)
+        return obs, rewards, terminated, truncated, leaves
 
+    def _info_leaves(self, rows, select, x, times, parts) -> dict:
+        """What :func:`_stack_infos` makes of the infos of the rows ``rows`` that just stepped
+        (before the masks): their :meth:`_Episode.info` stacked, from the batch.
 
-def _strip_masks(batched: dict) -> dict:
-    """:func:`_with_masks` undone."""
-    return {
-        key: _strip_masks(value) if isinstance(value, dict) else value
-        for key, value in batched.items()
-        if not key.startswith("_")
-    }
+        Parameters
+        ----------
+        rows : ndarray of int
+            The batch rows.
+        select : slice or ndarray of int
+            What selects them from the batch's arrays (see :meth:`_step_rows`).
+        x : ndarray, shape (len(rows), 19)
+            Their new states, an array of this step's own (kept in the infos, not copied).
+        times : ndarray, shape (len(rows),)
+        parts : tuple
+            Commands, loss-of-control codes, step costs, sensor freshness and validity.
+        """
+        commands, codes, step_cost, fresh, valid = parts
+        p = self._p[select].copy()  # after the fault updates, as the episodes' p
+        # p holds k, then b, then the wing damage: the numbers the per-environment dicts hold.
+        n = len(SURFACE_NAMES)
+        described = self._described
+        return {
+            "time": times,
+            "state": x,
+            "privileged": self._privileged[select].copy(),
+            "fault_parameters": p,
+            "fault": {
+                "k": {name: p[:, j].copy() for j, name in enumerate(SURFACE_NAMES)},
+                "b": {name: p[:, n + j].copy() for j, name in enumerate(SURFACE_NAMES)},
+                "wing_damage": self._wing_damage[select].copy(),
+                # New dicts every step, as the single environment's: an info is the caller's.
+                "faults": _object_array(
+                    [tuple(map(dict.copy, described[i])) for i in rows.tolist()]
+                ),
+            },
+            "command": commands,
+            "sensor_fresh": fresh,
+            "sensor_valid": valid,
+            "termination_reason": _REASON_INFO[codes],
+            "step_cost": step_cost,
+        }

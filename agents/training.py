@@ -43,6 +43,7 @@ __all__ = [
     "EVAL_SEEDS",
     "AgentConfig",
     "AgentPolicy",
+    "check_wrapper_order",
     "load_agent",
     "load_config",
     "make_env",
@@ -127,6 +128,23 @@ def environment_wrappers(wrappers) -> list:
         for wrapper, (name, _) in zip(wrappers, _wrapper_specs(wrappers), strict=True)
         if not issubclass(_import(name), AGENT_SIDE_WRAPPERS)
     ]
+
+
+def check_wrapper_order(wrappers) -> None:
+    """Raise ValueError unless every environment-side wrapper comes before every agent-side
+    one: evaluation applies the recorded environment-side wrappers to the environment and
+    :class:`AgentPolicy` the agent-side ones on top, so only that order trains the agent on
+    what it is evaluated on (a :class:`~agents.wrappers.TimeFeature` outside an
+    :class:`~agents.wrappers.ActionRepeat` counts decisions, as the policy does)."""
+    agent_side = [
+        issubclass(_import(name), AGENT_SIDE_WRAPPERS) for name, _ in _wrapper_specs(wrappers)
+    ]
+    if any(agent_side[i] and not agent_side[i + 1] for i in range(len(agent_side) - 1)):
+        names = [name for name, _ in _wrapper_specs(wrappers)]
+        raise ValueError(
+            "environment-side wrappers must come before the agent-side ones "
+            f"({', '.join(w.__name__ for w in AGENT_SIDE_WRAPPERS)}), got {names}"
+        )
 
 
 def make_env(env_id: str, env_kwargs: dict | None = None, wrappers=()) -> gym.Env:
@@ -261,6 +279,7 @@ def train(
 
     torch.set_num_threads(1)
     config = load_config(algo, env_id, config_path)
+    check_wrapper_order(config.wrappers)
     total = int(config.n_timesteps if timesteps is None else timesteps)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -28,15 +28,72 @@ def filter_available() -> bool:
     return True
 
 
+#: The environment-side wrappers an RL run may record (``metadata.json``'s
+#: ``environment_wrappers``) and how the benchmark reproduces each on the environment's own
+#: samples: the F-15 family's environment is the privileged layout, the ``+filter`` kinds run
+#: the agent behind ``FilterInTheLoop`` (the filter FilteredObservation trains with), and a
+#: zero-order hold becomes :class:`agents.wrappers.HeldAction` around the agent.
+REPRODUCED_WRAPPERS = (
+    "agents.wrappers.ActionRepeat",
+    "agents.wrappers.FilteredObservation",
+    "controllers.f15.PrivilegedObservation",
+)
+
+
+def _recorded_wrappers(path: str | Path) -> list[tuple[str, dict]]:
+    """(dotted name, kwargs) of the environment-side wrappers recorded by the run at ``path``;
+    ValueError for one the benchmark cannot reproduce (:data:`REPRODUCED_WRAPPERS`)."""
+    from agents.policy import resolve_run
+    from agents.training import _wrapper_specs
+
+    metadata = json.loads((resolve_run(path) / "metadata.json").read_text())
+    recorded = list(_wrapper_specs(metadata.get("environment_wrappers", [])))
+    unknown = [name for name, _ in recorded if name not in REPRODUCED_WRAPPERS]
+    if unknown:
+        raise ValueError(
+            f"the run {path} was trained behind {unknown}, which the benchmark does not "
+            f"reproduce (it reproduces {list(REPRODUCED_WRAPPERS)})"
+        )
+    return recorded
+
+
+def _load_rl_policy(path: str | Path) -> Any:
+    """The agent of the run at ``path`` as a policy on the environment's own samples: its
+    recorded action repeats held on the policy side."""
+    from agents.policy import load_agent
+    from agents.wrappers import HeldAction
+
+    policy = load_agent(path)
+    for name, kwargs in _recorded_wrappers(path):
+        if name == "agents.wrappers.ActionRepeat":
+            policy = HeldAction(policy, kwargs["repeat"])
+    return policy
+
+
+def decision_latencies(policy: TimedPolicy) -> np.ndarray:
+    """The latencies (seconds) of ``policy``'s decisions: every call, except the calls in which
+    a :class:`agents.wrappers.HeldAction` inside it (behind a filter or not) held its action."""
+    from agents.wrappers import HeldAction
+
+    latency = np.asarray(policy.latency, dtype=float)
+    inner, seen = policy.policy, set()
+    while inner is not None and id(inner) not in seen:
+        if isinstance(inner, HeldAction):
+            return latency[np.asarray(inner.decided, dtype=bool)]
+        seen.add(id(inner))
+        inner = getattr(inner, "policy", None)  # FilterInTheLoop's wrapped policy
+    return latency
+
+
 def build_policy(spec: PolicySpec, env) -> Any:
     """The policy of ``spec`` for ``env`` (for the kinds behind the filter ``env`` is the
-    measured environment and the wrapped policy sees the filter's estimates)."""
+    measured environment and the wrapped policy sees the filter's estimates). An RL agent
+    trained behind :class:`agents.wrappers.ActionRepeat` keeps its decision rate through
+    :class:`agents.wrappers.HeldAction` (inside the filter, which sees every sample)."""
     family = family_of(env.spec.id)
     base_kind = spec.kind.removesuffix("+filter")
     if base_kind == "rl":
-        from agents.policy import load_agent
-
-        policy = load_agent(spec.path)
+        policy = _load_rl_policy(spec.path)
     elif base_kind in family.builders:
         policy = family.builders[base_kind](env, **spec.options)
     else:
@@ -79,7 +136,7 @@ def run_episode(task: EpisodeTask) -> dict:
     env = make_env(task)
     policy = TimedPolicy(build_policy(task.policy, env))
     episode = rollout(env, policy, seed=task.seed)
-    latency_ms = 1e3 * np.asarray(policy.latency)
+    latency_ms = 1e3 * decision_latencies(policy)
     diagnostics = policy_diagnostics(policy.policy)
     latency = latency_summary(latency_ms)
     last = episode.infos[-1]

@@ -129,7 +129,9 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
     the single environment except ``observation``, ``sensors``, ``faults`` and
     ``render_mode`` (full state only, no faults, no rendering: for training and sweeps).
     ``reset(options={"initial_state": x0})`` takes one start (4,) for all or one per
-    sub-environment (num_envs, 4).
+    sub-environment (num_envs, 4); ``reset(options={"reset_mask": mask})`` restarts only the
+    sub-environments where the bool array ``mask`` is True (Gymnasium's partial reset; with
+    ``initial_state``, those take their rows of it), cancelling their pending autoreset.
 
     Errors: as the single environment (a non-numeric action raises TypeError, a non-finite one
     or a wrong count ValueError, an unknown reset option ValueError); stepping past the end of
@@ -179,6 +181,10 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
         self._steps[mask] = 0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        options = dict(options) if isinstance(options, dict) else options
+        mask = self._reset_mask(
+            options.pop("reset_mask", None) if isinstance(options, dict) else None
+        )
         options = check_reset_options(options, ("initial_state",))
         super().reset(seed=seed)
         start = self.initial_state
@@ -186,20 +192,36 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
             start = state_vector(
                 options["initial_state"], 'options["initial_state"]', rows=self.num_envs
             )
-        self._start = np.broadcast_to(start, (self.num_envs, 4)).copy()
-        self._draw_start(np.ones(self.num_envs, dtype=bool))
-        lengths = self._x[:, 2]
+        self._start[mask] = np.broadcast_to(start, (self.num_envs, 4))[mask]
+        self._draw_start(mask)
+        drawn = self._x[mask]
+        lengths = drawn[:, 2]
         if not (
-            np.all(np.isfinite(self._x))
+            np.all(np.isfinite(drawn))
             and np.all(lengths > self.min_length)
             and np.all(lengths < self.max_length)
         ):
             raise ValueError(
                 "initial_state must be finite with min_length < Lambda < max_length (after the "
-                f"initial_state_std perturbation), got {self._x.tolist()}"
+                f"initial_state_std perturbation), got {drawn.tolist()}"
             )
-        self._prev_done[:] = False
+        self._prev_done[mask] = False
         return self._x.copy(), {"state": self._x.copy(), "time": self._time.copy()}
+
+    def _reset_mask(self, mask) -> np.ndarray:
+        """The sub-environments a reset restarts: all, or those of ``options["reset_mask"]``
+        (Gymnasium's convention: a bool array of shape (num_envs,) with at least one True; the
+        others continue, a pending autoreset included)."""
+        if mask is None:
+            return np.ones(self.num_envs, dtype=bool)
+        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
+            raise TypeError(f'options["reset_mask"] must be a numpy bool array, got {mask!r}')
+        if mask.shape != (self.num_envs,) or not mask.any():
+            raise ValueError(
+                f'options["reset_mask"] must have shape ({self.num_envs},) and a True entry, '
+                f"got {mask!r}"
+            )
+        return mask.copy()
 
     def step(self, actions):
         raw, clipped = self.validate_actions(actions, (self.num_envs,))

@@ -31,7 +31,7 @@ def test_the_pages_have_examples():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("code", _blocks())
+@pytest.mark.parametrize("code", list(_blocks()))
 def test_example_runs_in_a_fresh_interpreter_from_any_directory(code, tmp_path):
     script = tmp_path / "example.py"
     script.write_text(code)

@@ -225,6 +225,9 @@ class RecedingHorizonPolicy:
                 log.applied.append("solved")
             else:
                 log.applied.append("delayed" if plan is not None else "previous plan")
+            if sub.time == sub.plan.t[0]:
+                # The plan's first node: the interpolation's unit row gives its control exactly.
+                return sub.plan.u[0].copy()
             return sub.plan.interpolate(sub.time)[1]
         log.applied.append("u_d" if plan is None else "waiting")
         return np.asarray(problem.u_desired(np.array([sub.time])), dtype=float)[0]
@@ -276,12 +279,17 @@ class RecedingHorizonPolicy:
             if starts[i]:
                 self._subenvs[i] = _SubEnvState()
             u = self._step(self._subenvs[i], self.logs[i], row)
-            actions.append(np.clip(self.to_action(u), self.action_low, self.action_high))
+            # np.clip's result, without its dispatch cost (NaN passes through both alike).
+            actions.append(
+                np.minimum(np.maximum(self.to_action(u), self.action_low), self.action_high)
+            )
             self._subenvs[i].time += self.control_dt
         actions = np.array(actions, dtype=np.float32)
         return (actions[0] if single else actions), state
 
     def _delay_of(self, latency):
+        if self.delay == 0.0:  # no delay: the usual case, without the rounding below
+            return 0.0
         if self.delay == "measured":
             delay = latency / self.time_unit_seconds
         else:

@@ -8,6 +8,9 @@ every point, so the ratio grows with the cost of one model call. Two discretisat
 chain show that: one semi-implicit Euler step per sample (a cheap call, with analytic EKF
 Jacobians), and four RK4 substeps per sample (the kind of model the plants in this project use).
 
+Target: the SR-UKF's step >= 15x faster than FilterPy's (a compact table of the figures, the
+ratios and the targets closes the run, with the top of the profile of a missed target).
+
 Run: ``python scripts/bench_filters.py``, ``python scripts/bench.py filters`` or ``make bench``.
 """
 
@@ -16,6 +19,7 @@ import time
 
 import numpy as np
 
+from controllers.profiling import TargetTable, profile_top
 from controllers.threads import pin_single_thread
 
 N_PENDULUMS = 6
@@ -25,6 +29,7 @@ _LAPLACIAN = 2 * np.eye(N_PENDULUMS) - np.eye(N_PENDULUMS, k=1) - np.eye(N_PENDU
 
 
 RK4_SUBSTEPS = 4
+TARGET_VS_FILTERPY = 15.0
 
 
 def _acceleration(theta, rate):
@@ -111,8 +116,11 @@ def time_interleaved(filters, zs, steps):
     return {name: np.array(t) / 1e3 for name, t in times.items()}
 
 
-def run_case(title, model, jacobians, steps, filterpy_steps):
-    """Time every filter on ``model`` and print the table and the ratios against the targets."""
+def run_case(title, model, jacobians, steps, filterpy_steps, table=None):
+    """Time every filter on ``model`` and print the table and the ratios against the targets.
+
+    ``table`` (a :class:`~controllers.profiling.TargetTable`) receives the SR-UKF's row; the
+    return value is whether its target is met (None without FilterPy) and the SR-UKF."""
     from controllers.filters import ExtendedKalmanFilter, SquareRootUKF, UnscentedKalmanFilter
 
     zs = measurements(model, steps)
@@ -161,10 +169,19 @@ def run_case(title, model, jacobians, steps, filterpy_steps):
             check.update(z)
         agreement = max(np.abs(check.x - reference.x).max(), np.abs(check.P - reference.P).max())
         speedup = np.median(results["FilterPy UKF"]) / base
-        verdict = "met" if speedup >= 10 else "NOT met"
-        print(f"FilterPy UKF / SR-UKF = {speedup:.1f}x (target >= 10x): {verdict}")
+        verdict = "met" if speedup >= TARGET_VS_FILTERPY else "NOT met"
+        print(
+            f"FilterPy UKF / SR-UKF = {speedup:.1f}x (target >= {TARGET_VS_FILTERPY:g}x): {verdict}"
+        )
         print(f"max |SR-UKF - FilterPy UKF| in x and P after its run: {agreement:.1e}")
+        met = None
+        if table is not None:
+            met = table.add(
+                title, base, "µs", peer=f"FilterPy {np.median(results['FilterPy UKF']):.1f} µs",
+                ratio=speedup, ratio_target=TARGET_VS_FILTERPY, ratio_label="FilterPy/ours",
+            )  # fmt: skip
     else:
+        met = None
         print("filterpy not installed: no FilterPy comparison")
     for ekf in ("EKF analytic Jacobians", "EKF complex-step Jacobians"):
         if ekf in results:
@@ -172,6 +189,7 @@ def run_case(title, model, jacobians, steps, filterpy_steps):
             print(
                 f"SR-UKF / {ekf} = {ratio:.2f} (target <= 2): {'met' if ratio <= 2 else 'NOT met'}"
             )
+    return met, (filters["SR-UKF"], zs)
 
 
 def main(argv=None):
@@ -180,20 +198,25 @@ def main(argv=None):
     parser.add_argument("--filterpy-steps", type=int, default=400, help="steps for FilterPy")
     args = parser.parse_args(argv)
     _limit = pin_single_thread()  # the limit lasts while the limiter is referenced
-    run_case(
-        "Pendulum chain, one Euler step per sample",
-        fx,
-        (jacobian_fx, jacobian_hx),
-        args.steps,
-        args.filterpy_steps,
-    )
-    run_case(
-        f"Pendulum chain, {RK4_SUBSTEPS} RK4 substeps per sample",
-        fx_rk4,
-        None,
-        args.steps,
-        args.filterpy_steps,
-    )
+    table = TargetTable("SR-UKF step, 12-state bench model (medians; peer: FilterPy's UKF)")
+    cases = [
+        ("Pendulum chain, one Euler step per sample", fx, (jacobian_fx, jacobian_hx)),
+        (f"Pendulum chain, {RK4_SUBSTEPS} RK4 substeps per sample", fx_rk4, None),
+    ]
+    missed = []
+    for title, model, jacobians in cases:
+        met, (srukf, zs) = run_case(title, model, jacobians, args.steps, args.filterpy_steps, table)
+        if met is False:
+            missed.append((title, srukf, zs[-1]))
+    if table.rows:
+        table.print()
+    for title, srukf, z in missed:
+
+        def step(filt=srukf, z=z):
+            filt.predict()
+            filt.update(z)
+
+        print(f"profile of an SR-UKF step ({title}): {profile_top(step, 200)}")
 
 
 if __name__ == "__main__":

@@ -104,6 +104,13 @@ def _vector(value: Any, name: str, size: int | None = None) -> np.ndarray:
     return array
 
 
+def _all_finite(array: np.ndarray) -> bool:
+    """Whether every entry is finite: a sum is non-finite when an entry is (NaN and inf
+    propagate) and costs a fraction of an elementwise test, which only runs to tell an
+    overflowing sum of finite entries from a non-finite entry."""
+    return math.isfinite(array.sum()) or bool(np.isfinite(array).all())
+
+
 def nearest_psd(P: np.ndarray) -> np.ndarray:
     """The symmetric matrix with P's eigenvectors and its eigenvalues clipped at zero."""
     eigvals, eigvecs = np.linalg.eigh(0.5 * (P + P.T))
@@ -274,7 +281,7 @@ class KalmanFilterBase(ABC):
         out = np.asarray(self.fx(X, u), dtype=float)
         if out.shape != X.shape:
             raise ValueError(f"fx must map shape {X.shape} to {X.shape}, returned {out.shape}")
-        if not np.isfinite(out).all():
+        if not _all_finite(out):
             raise FilterDivergence("fx returned non-finite values")
         return out
 
@@ -284,7 +291,7 @@ class KalmanFilterBase(ABC):
             raise ValueError(
                 f"hx must map shape {X.shape} to {(X.shape[0], self.dim_z)}, returned {out.shape}"
             )
-        if not np.isfinite(out).all():
+        if not _all_finite(out):
             raise FilterDivergence("hx returned non-finite values")
         return out if rows is None else out[:, rows]
 
@@ -293,7 +300,7 @@ class KalmanFilterBase(ABC):
         z = _float_array(z, "z")
         if z.shape != (self.dim_z,):
             raise ValueError(f"z must have shape ({self.dim_z},), got {z.shape}")
-        if np.isfinite(z).all():
+        if _all_finite(z):
             return z, None
         if np.isinf(z).any():
             raise ValueError("z must not contain infinite entries")

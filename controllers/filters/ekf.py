@@ -10,6 +10,7 @@ from controllers.filters.base import (
     FilterDivergence,
     KalmanFilterBase,
     Model,
+    _all_finite,
     symmetric,
 )
 from controllers.numdiff import jacobian
@@ -111,7 +112,7 @@ class ExtendedKalmanFilter(CovarianceFormMixin, KalmanFilterBase):
             raise ValueError(
                 f"the Jacobian of fx must have shape {(self.dim_x,) * 2}, got {F.shape}"
             )
-        if not np.isfinite(F).all():
+        if not _all_finite(F):
             raise FilterDivergence(f"the Jacobian of fx has NaN or inf entries at x = {x}")
         return F
 
@@ -124,7 +125,7 @@ class ExtendedKalmanFilter(CovarianceFormMixin, KalmanFilterBase):
             raise ValueError(
                 f"the Jacobian of hx must have shape {(self.dim_z, self.dim_x)}, got {H.shape}"
             )
-        if not np.isfinite(H).all():
+        if not _all_finite(H):
             raise FilterDivergence(f"the Jacobian of hx has NaN or inf entries at x = {x}")
         return H
 

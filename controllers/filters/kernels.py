@@ -5,13 +5,17 @@ the reference's cost is the per-call overhead of numpy and of scipy's LAPACK wra
 
 - :func:`tria_rows`, :func:`weighted_tria`: the triangular square root by Householder QR
   (reference: :func:`controllers.filters.sigma_points._tria_rows_lapack`, LAPACK's dgeqrf);
-- :func:`sigma_offsets`: the sigma points' offsets (reference:
-  :func:`controllers.filters.sigma_points._sigma_offsets_numpy`);
+- :func:`sigma_offsets`, :func:`sigma_points`: the sigma points' offsets, and the points
+  (reference: :func:`controllers.filters.sigma_points._sigma_offsets_numpy` and ``x +`` it);
 - :func:`cholesky_downdate`: the rank-1 downdate of a Cholesky factor (reference:
   ``controllers.filters.srukf._cholesky_downdate``);
 - :func:`cross_covariance` and :func:`gain_transposed`: P_xz and Kᵀ = P_zz⁻¹ P_xzᵀ from the
   factor of P_zz by two triangular solves (reference: ``SquareRootUKF._gain_transposed``,
-  LAPACK's dpotrs).
+  LAPACK's dpotrs);
+- :func:`mean_and_tria` and :func:`update_tail`: the SR-UKF's time update after ``fx`` and its
+  measurement update after ``hx`` in one call each, for the default (weighted-sum) means and
+  (subtracting) residuals (reference: ``SquareRootUKF._predict`` and ``_update`` through the
+  functions above and numpy).
 
 A QR is unique up to the signs of R's rows for a full-rank input; both the kernel and the
 reference fix them so that the diagonal of L = Rᵀ is non-negative, so they agree to rounding.
@@ -26,8 +30,11 @@ __all__ = [
     "cholesky_downdate",
     "cross_covariance",
     "gain_transposed",
+    "mean_and_tria",
     "sigma_offsets",
+    "sigma_points",
     "tria_rows",
+    "update_tail",
     "weighted_tria",
 ]
 
@@ -130,6 +137,18 @@ def sigma_offsets(factor, gamma):
 
 
 @njit(**_JIT)
+def sigma_points(x, factor, gamma):
+    """(offsets, points): :func:`sigma_offsets` and ``x + offsets`` in one call (the same
+    single additions, so the same bits as numpy's)."""
+    offsets = sigma_offsets(factor, gamma)
+    points = np.empty_like(offsets)
+    for i in range(offsets.shape[0]):
+        for j in range(offsets.shape[1]):
+            points[i, j] = x[j] + offsets[i, j]
+    return offsets, points
+
+
+@njit(**_JIT)
 def cholesky_downdate(factor, v):
     """(ok, L'): the lower-triangular factor of L Lᵀ − v vᵀ; ok is False (and L' undefined)
     when that is not positive definite."""
@@ -196,3 +215,100 @@ def gain_transposed(factor, p_xz):
                 s -= factor[q, i] * gain_t[q, c]
             gain_t[i, c] = s / factor[i, i]
     return True, gain_t
+
+
+# -- fused steps of the square-root filter with the default mean and residual -----------------
+
+
+@njit(**_JIT)
+def _weighted_mean(weights, points):
+    k, n = points.shape
+    mean = np.zeros(n)
+    for i in range(k):
+        w = weights[i]
+        for j in range(n):
+            mean[j] += w * points[i, j]
+    return mean
+
+
+@njit(**_JIT)
+def mean_and_tria(points, mean_weights, sqrt_weights, noise_rows):
+    """(mean, tria): the weighted mean of the points (rows) and the triangular factor of their
+    weighted deviations with the noise rows, the time update of
+    :class:`~controllers.filters.srukf.SquareRootUKF` in one call (reference: ``weights @
+    points``, ``points - mean`` and :func:`weighted_tria` with ``first = 0``)."""
+    mean = _weighted_mean(mean_weights, points)
+    k, n = points.shape
+    deviations = np.empty((k, n))
+    for i in range(k):
+        for j in range(n):
+            deviations[i, j] = points[i, j] - mean[j]
+    return mean, weighted_tria(sqrt_weights, deviations, 0, noise_rows)
+
+
+@njit(**_JIT)
+def update_tail(x, offsets, y, z, mean_weights, cov_weights, sqrt_weights, sqrt_r_t):
+    """The measurement update of the SR-UKF after ``hx``, in one call.
+
+    Parameters
+    ----------
+    x : ndarray (n,)
+        Prior estimate.
+    offsets : ndarray (K, n)
+        The sigma points' offsets from x (their deviations, exactly).
+    y : ndarray (K, p)
+        hx at the sigma points.
+    z : ndarray (p,)
+        The measurement.
+    mean_weights, cov_weights, sqrt_weights : ndarray (K,)
+        Weights of the mean, of the covariance, and the square roots of the latter's
+        magnitudes (all non-negative here: no downdate).
+    sqrt_r_t : ndarray (p, p)
+        The transpose of the measurement noise's factor.
+
+    Returns
+    -------
+    (ok, x, S, S_zz, innovation, nis)
+        ``ok`` False when the innovation factor is singular (the caller takes the
+        pseudo-inverse path; the rest is then undefined). Reference: ``SquareRootUKF._update``.
+    """
+    k, n = offsets.shape
+    p = y.shape[1]
+    z_pred = _weighted_mean(mean_weights, y)
+    dy = np.empty((k, p))
+    for i in range(k):
+        for j in range(p):
+            dy[i, j] = y[i, j] - z_pred[j]
+    s_zz = weighted_tria(sqrt_weights, dy, 0, sqrt_r_t)
+    ok, gain_t = gain_transposed(s_zz, cross_covariance(cov_weights, offsets, dy))
+    innovation = np.empty(p)
+    for j in range(p):
+        innovation[j] = z[j] - z_pred[j]
+    if not ok:
+        return False, x, s_zz, s_zz, innovation, np.nan
+    x_new = x.copy()
+    for j in range(p):
+        for a in range(n):
+            x_new[a] += innovation[j] * gain_t[j, a]
+    residual = offsets.copy()  # E = dX - dY Kᵀ
+    for i in range(k):
+        for j in range(p):
+            d = dy[i, j]
+            for a in range(n):
+                residual[i, a] -= d * gain_t[j, a]
+    noise = np.zeros((p, n))  # S_Rᵀ Kᵀ
+    for i in range(p):
+        for j in range(p):
+            s = sqrt_r_t[i, j]
+            for a in range(n):
+                noise[i, a] += s * gain_t[j, a]
+    factor = weighted_tria(sqrt_weights, residual, 0, noise)
+    nis = 0.0  # |S_zz⁻¹ innovation|², S_zz regular here
+    whitened = np.empty(p)
+    for i in range(p):
+        s = innovation[i]
+        for q in range(i):
+            s -= s_zz[i, q] * whitened[q]
+        whitened[i] = s / s_zz[i, i]
+        nis += whitened[i] * whitened[i]
+    return True, x_new, factor, s_zz, innovation, nis

@@ -20,6 +20,7 @@ __all__ = [
     "psd_factor",
     "scaled_weights",
     "sigma_offsets",
+    "sigma_offsets_and_points",
     "sigma_points",
     "tria",
     "tria_rows",
@@ -112,7 +113,17 @@ def _sigma_offsets_numpy(factor: np.ndarray, gamma: float) -> np.ndarray:
 
 def sigma_points(x: np.ndarray, factor: np.ndarray, gamma: float) -> np.ndarray:
     """The 2n+1 sigma points ``x``, ``x ± γ S[:, i]`` as rows, shape (2n+1, n)."""
-    return x + sigma_offsets(factor, gamma)
+    return sigma_offsets_and_points(x, factor, gamma)[1]
+
+
+def sigma_offsets_and_points(
+    x: np.ndarray, factor: np.ndarray, gamma: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(:func:`sigma_offsets`, :func:`sigma_points`), in one compiled call for float64 input."""
+    if _is_float64_matrix(factor) and isinstance(x, np.ndarray) and x.dtype == np.float64:
+        return kernels.sigma_points(x, factor, float(gamma))
+    offsets = _sigma_offsets_numpy(factor, gamma)
+    return offsets, x + offsets
 
 
 def tria_rows(rows: np.ndarray) -> np.ndarray:

@@ -7,8 +7,13 @@ import numpy as np
 from scipy.linalg.lapack import dtrtrs
 
 from controllers.filters import kernels
-from controllers.filters.base import Model, SigmaPointFilterBase, nearest_psd
-from controllers.filters.sigma_points import psd_factor, sigma_offsets, sigma_points, tria_rows
+from controllers.filters.base import Model, SigmaPointFilterBase, _weighted_sum, nearest_psd
+from controllers.filters.sigma_points import (
+    psd_factor,
+    sigma_offsets_and_points,
+    sigma_points,
+    tria_rows,
+)
 
 __all__ = ["SquareRootUKF"]
 
@@ -111,7 +116,8 @@ class SquareRootUKF(SigmaPointFilterBase):
         self._innovation_factor = np.empty((0, 0))
 
     def _set_covariance(self, P: np.ndarray, factor: np.ndarray) -> None:
-        self._S = factor
+        # C order, as the kernels return it: one compiled specialisation instead of two.
+        self._S = np.ascontiguousarray(factor)
 
     def _factor(self, deviations: np.ndarray, noise_rows: np.ndarray) -> np.ndarray:
         """tria of the weighted deviations (rows are points) and the noise factor rows."""
@@ -135,17 +141,35 @@ class SquareRootUKF(SigmaPointFilterBase):
             return psd_factor(nearest_psd(factor @ factor.T - np.outer(v, v)), "P")
         return downdated
 
+    def _fused(self, mean_fn, residual) -> bool:
+        """Whether a step can run as one compiled call after the model's: the default mean and
+        residual, and no downdate (non-negative centre weight)."""
+        return mean_fn is _weighted_sum and residual is np.subtract and not self._downdate_centre
+
     def _predict(self, u: Any) -> None:
         w = self.weights
         propagated = self._propagate(sigma_points(self._x, self._S, w.gamma), u)
+        if self._fused(self.x_mean_fn, self.residual_x):
+            self._x, self._S = kernels.mean_and_tria(
+                propagated, w.mean, self._sqrt_wc, self._sqrt_Q.T
+            )
+            return
         self._x = self.x_mean_fn(propagated, w.mean)
         self._S = self._factor(self.residual_x(propagated, self._x), self._sqrt_Q.T)
 
     def _update(self, z: np.ndarray, rows: np.ndarray | None) -> None:
         w = self.weights
         # Redrawn points: their offsets from x⁻ are the deviations, exactly.
-        dX = sigma_offsets(self._S, w.gamma)
-        Y = self._measure(self._x + dX, rows)
+        dX, points = sigma_offsets_and_points(self._x, self._S, w.gamma)
+        Y = self._measure(points, rows)
+        if rows is None and self._fused(self.z_mean_fn, self.residual_z):
+            ok, x, S, S_zz, innovation, nis = kernels.update_tail(
+                self._x, dX, Y, z, w.mean, w.cov, self._sqrt_wc, self._sqrt_R.T
+            )
+            if ok:  # else the path below, which takes (and counts) the pseudo-inverse
+                self._x, self._S, self.innovation, self.nis = x, S, innovation, float(nis)
+                self._innovation_factor = S_zz
+                return
         z_pred = self.z_mean_fn(Y, w.mean)
         dY = self.residual_z(Y, z_pred)
         sqrt_R = self._sqrt_R if rows is None else self._sqrt_R[rows]

@@ -60,18 +60,38 @@ def kinematic_pairs(a: np.ndarray, b: np.ndarray) -> tuple[tuple[int, int], ...]
     """
     if not (np.isrealobj(a) and np.isrealobj(b)):
         return ()
+    if _float64_stacks(a, b):
+        velocity = kernels.kinematic_candidates(a, b)
+    else:
+        velocity = _kinematic_candidates_numpy(a, b)
+    pairs, used = [], set()
+    for p in np.flatnonzero(velocity >= 0):
+        v = int(velocity[p])
+        if p != v and p not in used and v not in used:
+            pairs.append((int(p), v))
+            used.update((int(p), v))
+    return tuple(pairs)
+
+
+def _float64_arrays(arrays) -> bool:
+    return all(type(v) is np.ndarray and v.dtype == np.float64 for v in arrays)
+
+
+def _float64_stacks(*arrays) -> bool:
+    """Whether the kernels take these Jacobians: float64 arrays (K, n, .)."""
+    return all(isinstance(v, np.ndarray) and v.dtype == np.float64 and v.ndim == 3 for v in arrays)
+
+
+def _kinematic_candidates_numpy(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The numpy reference of :func:`kernels.kinematic_candidates
+    <controllers.pseudospectral.kernels.kinematic_candidates>`: per state p the v with
+    A[:, p, :] = e_v and B[:, p, :] = 0 at every node, else -1."""
     is_one = np.all(a == 1.0, axis=0)
     is_zero = np.all(a == 0.0, axis=0)
     candidates = (
         (is_one.sum(axis=1) == 1) & np.all(is_one | is_zero, axis=1) & ~np.any(b, axis=(0, 2))
     )
-    pairs, used = [], set()
-    for p in np.flatnonzero(candidates):
-        v = int(np.argmax(is_one[p]))
-        if p != v and p not in used and v not in used:
-            pairs.append((int(p), v))
-            used.update((int(p), v))
-    return tuple(pairs)
+    return np.where(candidates, np.argmax(is_one, axis=1), -1)
 
 
 class CondensedCollocation:
@@ -98,6 +118,7 @@ class CondensedCollocation:
         r = 2 * (n - q)
         self.pairs, self.n, self.k, self.q, self.kept = pairs, n, k, q, r
         self.positions = np.array(positions, dtype=int)
+        self._velocities = np.array(velocities, dtype=int)
         self._a_rows = (self.positions[:, None] * n + np.arange(n)).ravel()
         self._unit_rows = np.eye(n)[velocities].ravel()
         lam = [n + c for c in range(n)]
@@ -215,6 +236,12 @@ class CondensedCollocation:
         """Whether the pairs are still kinematic for these Jacobians (A, B)."""
         if not self.q:
             return True
+        if _float64_stacks(a, b):
+            return bool(kernels.pairs_hold(a, b, self.positions, self._velocities))
+        return self._holds_numpy(a, b)
+
+    def _holds_numpy(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """The numpy reference of :meth:`holds`."""
         k = a.shape[0]
         rows_a = a.reshape(k, -1)[:, self._a_rows]
         return bool((rows_a == self._unit_rows).all()) and not b[:, self.positions].any()
@@ -258,14 +285,17 @@ class CondensedSystem:
         c and d. ``linear_solver`` has a method ``solve(matrix, rhs)``.
         """
         arrays = (a_tilde, coupling, g_hat, rhs_x, rhs_lam)
-        if not (self.use_kernels and all(np.isrealobj(v) for v in arrays)):
+        if not self.use_kernels:
             return self._solve_numpy(linear_solver, *arrays)
+        if not _float64_arrays(arrays):  # the kernels' own output is; other real input converts
+            if not all(np.isrealobj(v) for v in arrays):
+                return self._solve_numpy(linear_solver, *arrays)
+            arrays = tuple(np.asarray(v, dtype=float) for v in arrays)
         lay = self.layout
         gather, sign = lay.gather
         matrix, rhs, right = kernels.assemble(
-            *(np.asarray(v, dtype=float) for v in arrays),
-            self._constants, gather, sign, lay.shape, lay.d_blocks, lay.s,
-        )  # fmt: skip
+            *arrays, self._constants, gather, sign, lay.shape, lay.d_blocks, lay.s
+        )
         kept = linear_solver.solve(matrix, rhs, overwrite_matrix=True)
         return kernels.back_substitute(kept, right, lay.d_blocks, lay.inverse_unk, lay.n)
 

@@ -108,12 +108,14 @@ def interpolation_matrix(nodes: np.ndarray, s: np.ndarray, weights=None) -> np.n
     s = np.atleast_1d(np.asarray(s, dtype=float))
     w = barycentric_weights(nodes) if weights is None else weights
     diff = s[:, None] - nodes[None, :]
-    exact = diff == 0.0
-    diff[exact] = 1.0
+    # Points on a node (a warm start's last point is clamped onto one) get the unit row; the
+    # fix-ups go through the few indices, boolean masks would cost more than the rest.
+    rows, columns = np.nonzero(diff == 0.0)
+    diff[rows, columns] = 1.0
     terms = w[None, :] / diff
     matrix = terms / terms.sum(axis=1, keepdims=True)
-    rows = exact.any(axis=1)
-    matrix[rows] = exact[rows].astype(float)
+    matrix[rows] = 0.0
+    matrix[rows, columns] = 1.0
     return matrix
 
 

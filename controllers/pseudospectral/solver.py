@@ -16,6 +16,8 @@ which makes the iteration Newton's method on the same collocation equations (qua
 convergence; it also converges where the paper's iteration fails, e.g. Table 1 at N = 20).
 """
 
+import cmath
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -114,7 +116,8 @@ class OCPResult:
         t). Times outside [t0, t0 + T] are clamped to the horizon: a polynomial extrapolates badly.
         """
         scalar = np.ndim(t) == 0
-        s = np.clip(self._node_coordinate(np.atleast_1d(t)), -1.0, 1.0)
+        s = self._node_coordinate(np.atleast_1d(t))
+        np.clip(s, -1.0, 1.0, out=s)
         basis = interpolation_matrix(self.nodes, s, self._barycentric)
         out = [basis @ self.x, basis @ self.u] + ([basis @ self.lam] if costate else [])
         return tuple(v[0] for v in out) if scalar else tuple(out)
@@ -157,6 +160,12 @@ def _condensed(degree, alpha, beta, horizon, n, pairs):
     return CondensedCollocation(_grid(degree, alpha, beta, horizon).diff, n, pairs)
 
 
+# Option sets (each value with its type) that passed _check_options: a receding-horizon
+# controller solves with the same options at every decision, and their validation (the nodes'
+# among them) would cost more than a warm iteration's assembly.
+_VALID_OPTIONS: set = set()
+
+
 def _check_inputs(problem, x0, t0, options):
     """Validated (x0, t0); raises TypeError / ValueError naming the offending argument."""
     if not isinstance(problem, OptimalControlProblem):
@@ -164,11 +173,25 @@ def _check_inputs(problem, x0, t0, options):
     x0 = float_array("x0", x0)
     if x0.shape != (problem.n_states,):
         raise ValueError(f"x0 must have shape ({problem.n_states},), got {x0.shape}")
-    if not np.all(np.isfinite(x0)):
+    if not math.isfinite(x0.sum()) and not np.all(np.isfinite(x0)):
         raise ValueError(f"x0 contains NaN or inf: {x0}")
     t0 = real_scalar("t0", t0)
-    if not np.isfinite(t0):
+    if not math.isfinite(t0):
         raise ValueError(f"t0 must be finite, got {t0!r}")
+    try:
+        key = tuple((type(value), value) for value in options.values())
+        known = key in _VALID_OPTIONS
+    except TypeError:  # an unhashable option: validated (and rejected) below
+        key, known = None, False
+    if not known:
+        _check_options(options)
+        if key is not None and len(_VALID_OPTIONS) < 256:
+            _VALID_OPTIONS.add(key)
+    return x0, t0
+
+
+def _check_options(options):
+    """TypeError / ValueError naming the first invalid solver option."""
     integer_at_least("degree", options["degree"], 2)
     jgl_nodes(options["degree"], options["alpha"], options["beta"])  # validates alpha, beta
     for name, choices in (("method", ("newton", "ql")), ("terminal_costate", ("exact", "paper"))):
@@ -179,7 +202,6 @@ def _check_inputs(problem, x0, t0, options):
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {options[name]!r}")
     integer_at_least("max_iter", options["max_iter"], 1)
-    return x0, t0
 
 
 def _guess_part(name, value, shape):
@@ -210,7 +232,9 @@ def _initial_guess(problem, guess, t, x_desired, u_desired):
                 f"{found[1]} controls per node, this problem ({n},) and ({m},)"
             )
         values = guess.interpolate(t, costate=True)  # fresh arrays from the interpolation
-        if not all(np.isfinite(v).all() for v in values):
+        # A sum is finite when every entry is (NaN and inf propagate); the elementwise test
+        # only runs to tell an overflowing sum of finite values from a non-finite entry.
+        if not all(math.isfinite(v.sum()) or np.isfinite(v).all() for v in values):
             raise ValueError(
                 f"guess is an OCPResult with NaN or inf values (status {guess.status}: "
                 f"{guess.message}); warm-start only from a successful result"
@@ -229,6 +253,18 @@ def _initial_guess(problem, guess, t, x_desired, u_desired):
     )
 
 
+def _running_weight(q, cross, r):
+    """[[Q^T, N], [N^T, R^T]], so that r_x = dx Q^T + du N^T and r_u = dx N + du R^T are one
+    product (``np.block`` of the same blocks, without its generality's cost)."""
+    n, m = cross.shape
+    weight = np.empty((n + m, n + m))
+    weight[:n, :n] = q.T
+    weight[:n, n:] = cross
+    weight[n:, :n] = cross.T
+    weight[n:, n:] = r.T
+    return weight
+
+
 def _running_cost(deviation, running_weight):
     """1/2 [dx; du]^T [[Q, N], [N^T, R]] [dx; du] row by row; ``deviation`` is [dx, du]."""
     return 0.5 * np.einsum("ki,ki->k", deviation @ running_weight, deviation)
@@ -237,6 +273,13 @@ def _running_cost(deviation, running_weight):
 def _terminal_cost(problem, x_final):
     miss = problem.terminal_map @ x_final - problem.terminal_target
     return 0.5 * miss @ problem.terminal_weight @ miss
+
+
+def _all_finite(values) -> bool:
+    """Whether every entry is finite: a sum is not when an entry is not (NaN and inf
+    propagate); the elementwise test only tells an overflowing sum from a non-finite entry."""
+    values = np.asarray(values)
+    return cmath.isfinite(values.sum()) or bool(np.isfinite(values).all())  # real or complex
 
 
 def _all_float64(*arrays):
@@ -303,7 +346,9 @@ def solve_ocp(
     use_kernels : bool
         Run each iteration's node-local elimination, condensed assembly and back-substitution
         as compiled kernels (:mod:`controllers.pseudospectral.kernels`) when the callbacks
-        return float64 arrays (default); False runs the numpy reference.
+        return float64 arrays (default); False runs the numpy reference. The setting also
+        selects the linear solver's refinement (compiled or LAPACK / numpy) of a cold solve;
+        a warm start keeps the linear solver of its guess, and with it that choice.
 
     Returns
     -------
@@ -339,11 +384,14 @@ def solve_ocp(
     x_desired, u_desired = (np.asarray(v, dtype=float) for v in references)
     x, u, lam = _initial_guess(problem, guess, t, x_desired, u_desired)
     # A warm start also reuses the previous solve's LU factors (as a preconditioner only).
-    linear_solver = guess.linear_solver if isinstance(guess, OCPResult) else ReusedLUSolver()
+    linear_solver = (
+        guess.linear_solver
+        if isinstance(guess, OCPResult)
+        else ReusedLUSolver(use_kernels=use_kernels)
+    )
 
     q, cross, r = problem.Q, problem.cross_weight, problem.R
-    # r_x = dx Q^T + du N^T and r_u = dx N + du R^T in one product.
-    running_weight = np.block([[q.T, cross], [cross.T, r.T]])
+    running_weight = _running_weight(q, cross, r)
     terminal_scale = 0.5 if terminal_costate == "paper" else 1.0
     terminal_block = terminal_scale * (
         problem.terminal_map.T @ problem.terminal_weight @ problem.terminal_map
@@ -360,7 +408,7 @@ def solve_ocp(
         # The callbacks' outputs are checked on the first iteration of the problem's first
         # solve (shape and dtype); after that these are plain calls.
         f = problem.check_outputs("dynamics", x, u, t)
-        if not np.isfinite(f).all():
+        if not _all_finite(f):
             status = 2
             break
         a, b = problem.check_outputs("jacobians", x, u, t)

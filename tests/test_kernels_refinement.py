@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.linalg import lapack
 
-from controllers.pseudospectral import kernels, solve_ocp
+from controllers.pseudospectral import kernels, linear_kernels, solve_ocp
 from controllers.pseudospectral.condense import (
     CondensedCollocation,
     _kinematic_candidates_numpy,
@@ -43,7 +43,7 @@ def test_lu_solve_transposed_equals_dgetrs_on_the_same_factors(n):
     lu, piv, info = lapack.dgetrf(matrix.T)
     assert info == 0 and (n == 1 or np.any(piv != np.arange(n)))  # pivoting is exercised
     ours = np.empty(n)
-    kernels.lu_solve_transposed(np.ascontiguousarray(lu), piv, rhs, ours)
+    linear_kernels.lu_solve_transposed(np.ascontiguousarray(lu), piv, rhs, ours)
     theirs, _ = lapack.dgetrs(lu, piv, rhs, trans=1)
     scale = np.abs(theirs).max()
     np.testing.assert_allclose(ours, theirs, rtol=0, atol=RTOL * scale)
@@ -56,7 +56,7 @@ def test_refine_takes_the_reference_decision_with_the_same_sweeps(perturbation, 
     reference = ReusedLUSolver(use_kernels=False)
     reference.solve(matrix, rhs)  # factors of the first matrix
     theirs = reference._refine(nearby, rhs)
-    ok, ours, sweeps = kernels.refine(
+    ok, ours, sweeps = linear_kernels.refine(
         np.ascontiguousarray(reference._lu),
         reference._piv,
         NO_INVERSE,
@@ -79,7 +79,7 @@ def test_refine_rejects_non_finite_right_hand_sides_like_the_reference():
     rhs[4] = np.nan
     reference = ReusedLUSolver(use_kernels=False)
     reference.solve(matrix, np.ones(12))
-    ok, _, _ = kernels.refine(
+    ok, _, _ = linear_kernels.refine(
         np.ascontiguousarray(reference._lu), reference._piv, NO_INVERSE, nearby, rhs, 6, 1e-14
     )
     assert not ok and reference._refine(nearby, rhs) is None
@@ -194,8 +194,10 @@ def test_refine_with_the_inverse_agrees_with_the_triangular_solves():
     lu, piv, _ = lapack.dgetrf(matrix.T)
     inverse = np.ascontiguousarray(lapack.dgetri(lu, piv)[0].T)
     tol = 64 * np.finfo(float).eps
-    by_inverse = kernels.refine(np.ascontiguousarray(lu), piv, inverse, nearby, rhs, 6, tol)
-    by_factors = kernels.refine(np.ascontiguousarray(lu), piv, NO_INVERSE, nearby, rhs, 6, tol)
+    by_inverse = linear_kernels.refine(np.ascontiguousarray(lu), piv, inverse, nearby, rhs, 6, tol)
+    by_factors = linear_kernels.refine(
+        np.ascontiguousarray(lu), piv, NO_INVERSE, nearby, rhs, 6, tol
+    )
     assert by_inverse[0] and by_factors[0]
     assert abs(by_inverse[2] - by_factors[2]) <= 1
     np.testing.assert_allclose(

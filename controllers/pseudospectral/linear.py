@@ -10,8 +10,8 @@ of an O(n^3) factorisation). (Factoring in single precision and refining, as LAP
 does, was measured: the extra sweeps cost what the cheaper factorisation saves at these sizes.)
 
 The triangular solves and the refinement loop run as one compiled call
-(:func:`controllers.pseudospectral.kernels.refine`) for float64 systems; ``use_kernels=False``
-(and any other dtype) runs the numpy / LAPACK reference, :meth:`ReusedLUSolver._refine`. The
+(:func:`controllers.pseudospectral.linear_kernels.refine`) for float64 systems;
+``use_kernels=False`` (and any other dtype) runs the numpy / LAPACK reference, :meth:`ReusedLUSolver._refine`. The
 factorisation itself always is LAPACK's. Factors that keep being reused (a receding-horizon
 chain reuses one factorisation over many decisions) get their explicit inverse (LAPACK's
 dgetri, once): each sweep then applies it by one matrix-vector product instead of two
@@ -22,7 +22,7 @@ backward-error test either way.
 import numpy as np
 from scipy.linalg import lapack
 
-from controllers.pseudospectral import kernels
+from controllers.pseudospectral import linear_kernels
 
 __all__ = ["ReusedLUSolver", "SingularMatrixError"]
 
@@ -102,7 +102,7 @@ class ReusedLUSolver:
         if compiled:
             self._factors = np.ascontiguousarray(lu)
             z = np.empty(rhs.shape[0])
-            kernels.lu_solve_transposed(self._factors, piv, rhs, z)
+            linear_kernels.lu_solve_transposed(self._factors, piv, rhs, z)
             return z
         self._factors = None
         return self._apply(rhs)
@@ -117,7 +117,7 @@ class ReusedLUSolver:
             self._factors = np.ascontiguousarray(self._lu)
         if self._reuses == INVERSE_AFTER and not self._inverse.size:
             self._inverse = _explicit_inverse(self._lu, self._piv)
-        ok, z, sweeps = kernels.refine(
+        ok, z, sweeps = linear_kernels.refine(
             self._factors,
             self._piv,
             self._inverse,
@@ -133,7 +133,7 @@ class ReusedLUSolver:
     def _refine(self, matrix, rhs):
         """Iterative refinement with the stored factors: z, or None when it would not converge
         within the sweeps left (judged from the contraction of the residual). The reference of
-        :func:`controllers.pseudospectral.kernels.refine`."""
+        :func:`controllers.pseudospectral.linear_kernels.refine`."""
         z = self._apply(rhs)
         rhs_norm = np.abs(rhs).max()
         matrix_norm = None

@@ -12,11 +12,11 @@ does, was measured: the extra sweeps cost what the cheaper factorisation saves a
 The triangular solves and the refinement loop run as one compiled call
 (:func:`controllers.pseudospectral.linear_kernels.refine`) for float64 systems;
 ``use_kernels=False`` (and any other dtype) runs the numpy / LAPACK reference,
-:meth:`ReusedLUSolver._refine`. The factorisation itself always is LAPACK's. Factors that
-keep being reused (a receding-horizon chain reuses one factorisation over many decisions) get
-their explicit inverse (LAPACK's dgetri, once): each sweep then applies it by one matrix-vector product instead of two
-triangular solves, about half the cost at n ~ 100. The accepted solution meets the same
-backward-error test either way.
+:meth:`ReusedLUSolver._refine`. The factorisation itself always is LAPACK's. Factors that keep
+being reused (a receding-horizon chain reuses one factorisation over many decisions) get their
+explicit inverse (LAPACK's dgetri, once): each sweep then applies it by one matrix-vector
+product instead of two triangular solves, about half the cost at n ~ 100. The accepted solution
+meets the same backward-error test either way.
 """
 
 import numpy as np

@@ -303,7 +303,7 @@ def main(argv=None):
     if args.plot:
         plot(results, examples, args.plot)
     if args.page is not None:
-        from agents.benchmark.pages import command_line, write_page
+        from agents.benchmark.pages import command_line, figure_links, write_page
 
         tables = io.StringIO()
         for name, result in results.items():
@@ -311,7 +311,7 @@ def main(argv=None):
         write_page(
             args.page,
             "F-15 fault estimation: SR-UKF, UKF, EKF and FilterPy",
-            f"```text\n{tables.getvalue().strip()}\n```",
+            f"```text\n{tables.getvalue().strip()}\n```" + figure_links(args.plot, args.page),
             command_line(__file__, argv),
         )
 

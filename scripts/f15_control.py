@@ -215,7 +215,7 @@ def main(argv=None):
     if args.plot:
         plot(traces, args.plot)
     if args.page is not None:
-        from agents.benchmark.pages import command_line, write_page
+        from agents.benchmark.pages import command_line, figure_links, write_page
 
         tables = io.StringIO()
         for fault, by_controller in results.items():
@@ -223,7 +223,7 @@ def main(argv=None):
         write_page(
             args.page,
             "F-15 control through a stabilator fault",
-            f"```text\n{tables.getvalue().strip()}\n```",
+            f"```text\n{tables.getvalue().strip()}\n```" + figure_links(args.plot, args.page),
             command_line(__file__, argv),
         )
 

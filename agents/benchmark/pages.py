@@ -17,6 +17,7 @@ __all__ = [
     "HEADLINE_END",
     "HEADLINE_START",
     "command_line",
+    "figure_links",
     "provenance",
     "replace_block",
     "write_page",
@@ -78,6 +79,15 @@ def write_page(path: str | Path, title: str, body: str, command: str) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(f"# {title}\n\n{provenance(command)}\n\n{body.strip()}\n")
     return path
+
+
+def figure_links(plot_dir: str | Path | None, page: str | Path) -> str:
+    """Markdown images of the PNG plots in ``plot_dir`` (none without it), linked relative to
+    ``page``, each in its own paragraph."""
+    if plot_dir is None:
+        return ""
+    plots = sorted(Path(plot_dir).glob("*.png"))
+    return "".join(f"\n\n![{p.stem}]({os.path.relpath(p, Path(page).parent)})" for p in plots)
 
 
 def replace_block(text: str, block: str, start: str = HEADLINE_START, end: str = HEADLINE_END):

@@ -7,12 +7,49 @@ Every benchmark of ``make bench`` prints its figures beside a peer measured in t
 
 import cProfile
 import math
+import os
 import pstats
+import subprocess
+import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["TargetTable", "profile_top"]
+__all__ = ["TargetTable", "first_call_seconds", "interleaved", "profile_top"]
+
+
+def interleaved(
+    calls: list[Callable[[], object]],
+    rounds: int = 7,
+    minimum_seconds: float = 0.05,
+    clock: Callable[[], float] = time.perf_counter,
+) -> list[float]:
+    """Seconds per call of each callable, the best of ``rounds`` rounds that run them in turn
+    (each for at least ``minimum_seconds`` of ``clock``), so that a load that comes and goes
+    falls on every callable alike."""
+    best = [float("inf")] * len(calls)
+    for _ in range(rounds):
+        for k, call in enumerate(calls):
+            start, n = clock(), 0
+            while True:
+                call()
+                n += 1
+                elapsed = clock() - start
+                if elapsed >= minimum_seconds:
+                    break
+            best[k] = min(best[k], elapsed / n)
+    return best
+
+
+def first_call_seconds(snippet: str, cache_dir: str) -> tuple[float, ...]:
+    """The numbers ``snippet`` prints, run by a fresh interpreter with numba's cache in
+    ``cache_dir`` (empty: the compile time; filled by a previous call: the cached first call)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run(
+        [sys.executable, "-c", snippet], env=env, capture_output=True, text=True, check=True
+    )
+    return tuple(float(v) for v in out.stdout.split())
 
 
 def profile_top(function: Callable[[], object], calls: int, *, top: int = 4) -> str:

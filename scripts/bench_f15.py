@@ -15,14 +15,12 @@ with the cache filled, each in a fresh interpreter (``--no-compile`` skips them)
 """
 
 import argparse
-import os
-import subprocess
-import sys
 import tempfile
 import time
 
 import numpy as np
 
+from controllers.profiling import first_call_seconds, interleaved
 from controllers.threads import pin_single_thread
 
 TARGET_SINGLE, TARGET_BATCHED = 10_000.0, 100_000.0
@@ -53,31 +51,6 @@ def _rate(run, minimum_seconds):
     return best
 
 
-def _interleaved(calls, rounds=7, minimum_seconds=0.05):
-    """Seconds per call of each callable, best of ``rounds`` rounds that run them in turn."""
-    best = [float("inf")] * len(calls)
-    for _ in range(rounds):
-        for k, call in enumerate(calls):
-            start, n = time.perf_counter(), 0
-            while True:
-                call()
-                n += 1
-                elapsed = time.perf_counter() - start
-                if elapsed >= minimum_seconds:
-                    break
-            best[k] = min(best[k], elapsed / n)
-    return best
-
-
-def _first_call_seconds(cache_dir):
-    """(import + plant construction, first kernel calls) seconds in a fresh interpreter."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    out = subprocess.run(
-        [sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True
-    )
-    return tuple(float(v) for v in out.stdout.split())
-
-
 def _plant_step(plant, x, u, p):
     """The plant part of one env step as the env calls it: two RK4 steps, then h."""
 
@@ -97,11 +70,9 @@ def kernel_table(env, num_envs, seconds, compile_times=True):
     one = (env.trim.x, env.trim.u, kernel.nominal_parameters)
     batch = tuple(np.tile(a, (num_envs, 1)) for a in one)
     rounds = max(3, int(seconds))
-    rows = [
-        ("f, 1 row", *_interleaved([lambda: reference.f(*one), lambda: kernel.f(*one)], rounds))
-    ]
+    rows = [("f, 1 row", *interleaved([lambda: reference.f(*one), lambda: kernel.f(*one)], rounds))]
     for name, args in (("2 RK4 + h, 1 row", one), (f"2 RK4 + h, x{num_envs}", batch)):
-        times = _interleaved(
+        times = interleaved(
             [
                 _plant_step(reference, *args),
                 _plant_step(kernel, *args),
@@ -124,7 +95,7 @@ def kernel_table(env, num_envs, seconds, compile_times=True):
 
         return run
 
-    env_times = _interleaved([stepper(False), stepper(True)], rounds)
+    env_times = interleaved([stepper(False), stepper(True)], rounds)
     print(
         f"\n{'plant (interleaved A/B)':34s}{'numpy us':>12s}{'numba us':>12s}{'speed-up':>10s}"
         f"{'fused us':>11s}"
@@ -139,8 +110,8 @@ def kernel_table(env, num_envs, seconds, compile_times=True):
     )
     if compile_times:
         with tempfile.TemporaryDirectory() as cache:
-            cold = _first_call_seconds(cache)
-            warm = _first_call_seconds(cache)
+            cold = first_call_seconds(_FIRST_CALL, cache)
+            warm = first_call_seconds(_FIRST_CALL, cache)
         print(
             f"numba: first calls compile in {cold[1]:.2f} s with an empty cache, "
             f"{warm[1] * 1e3:.0f} ms with it filled (import + plant construction {warm[0]:.2f} s)"

@@ -19,8 +19,6 @@ in a fresh interpreter (``--no-compile`` skips them).
 import argparse
 import copy
 import os
-import subprocess
-import sys
 import tempfile
 import time
 
@@ -28,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 
 import tether_env  # noqa: F401  (registers the ids)
+from controllers.profiling import first_call_seconds, interleaved
 from controllers.threads import pin_single_thread
 from tether_env.physics.rigid_tether import retrieval_feedback
 
@@ -82,29 +81,9 @@ def _vector_rate(num_envs: int, seconds: float) -> float:
     return steps / busy
 
 
-def _interleaved(calls, rounds=7, minimum_seconds=0.05):
-    """CPU seconds per call of each callable, best of ``rounds`` rounds that run them in turn."""
-    best = [float("inf")] * len(calls)
-    for _ in range(rounds):
-        for k, call in enumerate(calls):
-            start, n = time.process_time(), 0
-            while True:
-                call()
-                n += 1
-                elapsed = time.process_time() - start
-                if elapsed >= minimum_seconds:
-                    break
-            best[k] = min(best[k], elapsed / n)
-    return best
-
-
-def _first_call_seconds(cache_dir):
-    """(import + model construction, first advance) seconds in a fresh interpreter."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    out = subprocess.run(
-        [sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True
-    )
-    return tuple(float(v) for v in out.stdout.split())
+def _interleaved_cpu(calls, rounds):
+    """CPU seconds per call (the tether steps are short: CPU time is steadier than wall)."""
+    return interleaved(calls, rounds, clock=time.process_time)
 
 
 def kernel_table(seconds, peer, compile_times=True):
@@ -134,8 +113,8 @@ def kernel_table(seconds, peer, compile_times=True):
         return run
 
     rounds = max(3, int(seconds * 2))
-    advance_times = _interleaved([advance(models[0]), advance(models[1])], rounds)
-    env_times = _interleaved([stepper(False), stepper(True)], rounds)
+    advance_times = _interleaved_cpu([advance(models[0]), advance(models[1])], rounds)
+    env_times = _interleaved_cpu([stepper(False), stepper(True)], rounds)
     header = f"{'numpy':>10s} {'numba':>10s} {'speed-up':>9s}"
     print(f"\n{'flexible tether (interleaved A/B)':46s} {header}")
     print(
@@ -150,8 +129,8 @@ def kernel_table(seconds, peer, compile_times=True):
     print(f"{'  vs Pendulum-v1':46s} {ref_rate / peer:10.3f} {ker_rate / peer:10.3f}")
     if compile_times:
         with tempfile.TemporaryDirectory() as cache:
-            cold = _first_call_seconds(cache)
-            warm = _first_call_seconds(cache)
+            cold = first_call_seconds(_FIRST_CALL, cache)
+            warm = first_call_seconds(_FIRST_CALL, cache)
         print(
             f"numba: first advance compiles in {cold[1]:.2f} s with an empty cache, "
             f"{warm[1] * 1e3:.0f} ms with it filled (import + model construction {warm[0]:.2f} s)"

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.linalg import lapack
 
-from controllers.pseudospectral import kernels, linear_kernels, solve_ocp
+from controllers.pseudospectral import condense_kernels, linear_kernels, solve_ocp
 from controllers.pseudospectral.condense import (
     CondensedCollocation,
     _kinematic_candidates_numpy,
@@ -111,13 +111,13 @@ def _jacobians(k, n, m, pairs, seed):
 )  # fmt: skip
 def test_kinematic_candidates_agree_with_the_reference(pairs):
     a, b = _jacobians(7, 4, 2, pairs, seed=len(pairs))
-    ours = kernels.kinematic_candidates(a, b)
+    ours = condense_kernels.kinematic_candidates(a, b)
     np.testing.assert_array_equal(ours, _kinematic_candidates_numpy(a, b))
     for p, v in pairs:
         assert ours[p] == v
     a[3, pairs[0][0] if pairs else 0, 2] = np.nan  # a NaN breaks a pair, in both
     np.testing.assert_array_equal(
-        kernels.kinematic_candidates(a, b), _kinematic_candidates_numpy(a, b)
+        condense_kernels.kinematic_candidates(a, b), _kinematic_candidates_numpy(a, b)
     )
 
 
@@ -126,7 +126,10 @@ def test_a_row_with_two_unit_entries_or_a_control_is_no_pair_in_either():
     a[:, 2] = 0.0
     a[:, 2, 0] = a[:, 2, 3] = 1.0  # two unit entries: not a kinematic row
     b[1, 0, 0] = 1e-300  # the control enters, barely
-    for candidates in (kernels.kinematic_candidates(a, b), _kinematic_candidates_numpy(a, b)):
+    for candidates in (
+        condense_kernels.kinematic_candidates(a, b),
+        _kinematic_candidates_numpy(a, b),
+    ):
         np.testing.assert_array_equal(candidates, [-1, -1, -1, -1])
     assert kinematic_pairs(a, b) == ()
     assert kinematic_pairs(a.astype(complex), b) == ()  # complex input: no pairs, no kernel

@@ -2,7 +2,8 @@
 
 The modern stand-in for the NPSOL column of Williams' Table 1: the standard Legendre
 pseudospectral method (Fahroo and Ross), which collocates the dynamics at all N + 1 LGL nodes,
-imposes x(t0) = x0 as a constraint and integrates the cost with the LGL weights. CasADi is an
+imposes x(t0) = x0 as a constraint and integrates the cost with the LGL weights; the problem's
+control bounds, if any, are simple bounds on the nodal controls. CasADi is an
 optional dependency (``pip install tether-rhc[peers]``), imported when a solve is requested.
 """
 
@@ -52,7 +53,8 @@ def solve_lgl_ipopt(
     Parameters
     ----------
     problem : OptimalControlProblem
-        Supplies weights, references and horizon (its numpy dynamics are not used).
+        Supplies weights, references, horizon and control bounds (its numpy dynamics are not
+        used).
     symbolic_dynamics : callable
         ``symbolic_dynamics(X, U, t)`` on CasADi SX matrices X (K, n), U (K, m) and the numeric
         node times t (K,), returning an SX (K, n): the same dynamics written for CasADi.
@@ -95,17 +97,22 @@ def solve_lgl_ipopt(
         {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": tol, "ipopt.sb": "yes"},
     )
     built = time.perf_counter()
+    k = degree + 1
+    u_guess = np.asarray(problem.u_desired(t), dtype=float)
+    lower = np.full(n * k + m * k, -np.inf)
+    upper = np.full(n * k + m * k, np.inf)
+    if problem.control_bounds is not None:
+        low, high = problem.control_bounds
+        u_guess = np.clip(u_guess, low, high)
+        lower[n * k :] = np.repeat(low, k)  # u is stacked component by component
+        upper[n * k :] = np.repeat(high, k)
     guess = np.concatenate(
-        [
-            np.asarray(problem.x_desired(t)).ravel(order="F"),
-            np.asarray(problem.u_desired(t)).ravel(order="F"),
-        ]
+        [np.asarray(problem.x_desired(t)).ravel(order="F"), u_guess.ravel(order="F")]
     )
-    solution = solver(x0=guess, lbg=0.0, ubg=0.0)
+    solution = solver(x0=guess, lbg=0.0, ubg=0.0, lbx=lower, ubx=upper)
     solved = time.perf_counter()
     stats = solver.stats()
     z = np.asarray(solution["x"]).ravel()
-    k = degree + 1
     return DirectResult(
         t=t,
         x=z[: n * k].reshape(n, k).T,

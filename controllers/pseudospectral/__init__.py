@@ -10,7 +10,8 @@ from controllers.pseudospectral.nodes import (
     quadrature_weights,
 )
 from controllers.pseudospectral.problem import OptimalControlProblem
-from controllers.pseudospectral.solver import STATUS_MESSAGES, OCPResult, solve_ocp
+from controllers.pseudospectral.result import STATUS_MESSAGES, OCPResult
+from controllers.pseudospectral.solver import solve_ocp
 
 __all__ = [
     "OCPResult",

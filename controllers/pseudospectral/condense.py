@@ -41,13 +41,14 @@ terms be written with batched products). With no pairs (q = 0) the same code ass
 system, which is the fallback for models without kinematic structure.
 
 The assembly and the back-substitution run as compiled kernels
-(:mod:`controllers.pseudospectral.kernels`) for real coefficients; ``use_kernels=False`` (and
-complex input) runs the numpy reference, :meth:`CondensedSystem._solve_numpy`.
+(:mod:`controllers.pseudospectral.condense_kernels`) for real coefficients;
+``use_kernels=False`` (and complex input) runs the numpy reference,
+:meth:`CondensedSystem._solve_numpy`.
 """
 
 import numpy as np
 
-from controllers.pseudospectral import kernels
+from controllers.pseudospectral import condense_kernels
 
 __all__ = ["CondensedCollocation", "CondensedSystem", "kinematic_pairs"]
 
@@ -61,7 +62,7 @@ def kinematic_pairs(a: np.ndarray, b: np.ndarray) -> tuple[tuple[int, int], ...]
     if not (np.isrealobj(a) and np.isrealobj(b)):
         return ()
     if _float64_stacks(a, b):
-        velocity = kernels.kinematic_candidates(a, b)
+        velocity = condense_kernels.kinematic_candidates(a, b)
     else:
         velocity = _kinematic_candidates_numpy(a, b)
     pairs, used = [], set()
@@ -83,8 +84,8 @@ def _float64_stacks(*arrays) -> bool:
 
 
 def _kinematic_candidates_numpy(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The numpy reference of :func:`kernels.kinematic_candidates
-    <controllers.pseudospectral.kernels.kinematic_candidates>`: per state p the v with
+    """The numpy reference of :func:`condense_kernels.kinematic_candidates
+    <controllers.pseudospectral.condense_kernels.kinematic_candidates>`: per state p the v with
     A[:, p, :] = e_v and B[:, p, :] = 0 at every node, else -1."""
     is_one = np.all(a == 1.0, axis=0)
     is_zero = np.all(a == 0.0, axis=0)
@@ -237,7 +238,7 @@ class CondensedCollocation:
         if not self.q:
             return True
         if _float64_stacks(a, b):
-            return bool(kernels.pairs_hold(a, b, self.positions, self._velocities))
+            return bool(condense_kernels.pairs_hold(a, b, self.positions, self._velocities))
         return self._holds_numpy(a, b)
 
     def _holds_numpy(self, a: np.ndarray, b: np.ndarray) -> bool:
@@ -293,11 +294,11 @@ class CondensedSystem:
             arrays = tuple(np.asarray(v, dtype=float) for v in arrays)
         lay = self.layout
         gather, sign = lay.gather
-        matrix, rhs, right = kernels.assemble(
+        matrix, rhs, right = condense_kernels.assemble(
             *arrays, self._constants, gather, sign, lay.shape, lay.d_blocks, lay.s
         )
         kept = linear_solver.solve(matrix, rhs, overwrite_matrix=True)
-        return kernels.back_substitute(kept, right, lay.d_blocks, lay.inverse_unk, lay.n)
+        return condense_kernels.back_substitute(kept, right, lay.d_blocks, lay.inverse_unk, lay.n)
 
     def _solve_numpy(self, linear_solver, a_tilde, coupling, g_hat, rhs_x, rhs_lam):
         """The numpy reference of :meth:`solve` (any dtype)."""

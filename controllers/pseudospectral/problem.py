@@ -2,9 +2,10 @@
 
 J = 1/2 (M_f x(t+T) - psi)^T S_f (M_f x(t+T) - psi)
   + 1/2 int_t^{t+T} [x - x_d; u - u_d]^T [[Q, N], [N^T, R]] [x - x_d; u - u_d] dtau
-subject to  x' = f(x, u, tau),  x(t) = x0.
+subject to  x' = f(x, u, tau),  x(t) = x0  (and optionally low <= u <= high).
 """
 
+import copy
 import numbers
 from collections.abc import Callable
 
@@ -107,6 +108,43 @@ def _reference(name, value, size):
     return lambda t: np.broadcast_to(constant, (np.size(t), size))
 
 
+def _control_bounds(value, m: int):
+    """Validated box bounds on the control: None, or read-only float arrays (low, high) (m,).
+
+    Each bound is a scalar (the same for every component) or an array of shape (m,); -inf /
+    inf leave a side of a component unbounded. ValueError for a wrong shape, a NaN, low > high,
+    low = +inf or high = -inf; TypeError for what is not a pair of numbers or arrays.
+    """
+    if value is None:
+        return None
+    if isinstance(value, str | bytes) or not isinstance(value, tuple | list) or len(value) != 2:
+        raise TypeError(
+            f"control_bounds must be None or a pair (low, high), got {type(value).__name__} "
+            f"{value!r}"
+        )
+    sides = []
+    for name, side in zip(("low", "high"), value, strict=True):
+        array = float_array(f"control_bounds {name}", side)
+        if array.ndim == 0:
+            array = np.full(m, float(array))
+        if array.shape != (m,):
+            raise ValueError(
+                f"control_bounds {name} must be a scalar or have shape ({m},), got {array.shape}"
+            )
+        if np.isnan(array).any():
+            raise ValueError(f"control_bounds {name} contains NaN: {array}")
+        array.setflags(write=False)
+        sides.append(array)
+    low, high = sides
+    if np.any(low > high):
+        raise ValueError(f"control_bounds need low <= high, got low {low} and high {high}")
+    if np.any(low == np.inf) or np.any(high == -np.inf):
+        raise ValueError(
+            f"control_bounds admit no control: low {low} contains +inf or high {high} -inf"
+        )
+    return low, high
+
+
 class OptimalControlProblem:
     """A nonlinear optimal control problem with quadratic cost over a finite horizon.
 
@@ -141,6 +179,10 @@ class OptimalControlProblem:
         ``lagrangian_hessian(x, u, t, lam) -> (H_xx, H_xu, H_uu)``, the blocks of
         sum_i lam_i Hess f_i, used by Newton's method. When omitted it is computed numerically
         from the Jacobians (see :meth:`lagrangian_hessian`).
+    control_bounds : (low, high), optional
+        Box bounds low <= u <= high, each a scalar or an array (m,), with -inf / inf for an
+        unbounded side (default None: no bounds). :func:`solve_ocp` respects them exactly at every
+        collocation node by the minimum principle (the docs' "Control bounds").
 
     Errors and fallbacks
     --------------------
@@ -172,6 +214,7 @@ class OptimalControlProblem:
         u_desired=None,
         jacobians: Callable | None = None,
         lagrangian_hessian: Callable | None = None,
+        control_bounds=None,
     ):
         if not callable(dynamics):
             raise TypeError(f"dynamics must be callable, got {type(dynamics).__name__}")
@@ -229,8 +272,17 @@ class OptimalControlProblem:
         self.u_desired = _reference("u_desired", u_desired, m)
         self._jacobians = jacobians
         self._lagrangian_hessian = lagrangian_hessian
+        self.control_bounds = _control_bounds(control_bounds, m)
         # Which callbacks have passed the one-time check of their outputs (see check_outputs).
         self._checked: set[str] = set()
+
+    def with_control_bounds(self, control_bounds) -> "OptimalControlProblem":
+        """A copy of this problem with other ``control_bounds`` (validated as in the constructor;
+        None removes them). The copy shares the callbacks and the weights (read only)."""
+        bounded = copy.copy(self)
+        bounded.control_bounds = _control_bounds(control_bounds, self.n_controls)
+        bounded._checked = set(self._checked)
+        return bounded
 
     @property
     def has_analytic_jacobians(self) -> bool:

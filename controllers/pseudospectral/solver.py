@@ -17,116 +17,37 @@ convergence; it also converges where the paper's iteration fails, e.g. Table 1 a
 """
 
 import cmath
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 from numpy.polynomial import legendre
 
 from controllers.pseudospectral import elimination, kernels
+from controllers.pseudospectral.bounds import (
+    MAX_ACTIVE_SET_RETURNS,
+    ActiveSets,
+    continuation_stages,
+)
 from controllers.pseudospectral.condense import CondensedCollocation, kinematic_pairs
+from controllers.pseudospectral.inputs import check_inputs, initial_guess
 from controllers.pseudospectral.linear import ReusedLUSolver, SingularMatrixError
 from controllers.pseudospectral.nodes import (
     barycentric_weights,
     differentiation_matrix,
-    interpolation_matrix,
     jgl_nodes,
     quadrature_weights,
 )
 from controllers.pseudospectral.problem import (
     OptimalControlProblem,
-    float_array,
-    integer_at_least,
-    real_scalar,
 )
+from controllers.pseudospectral.result import STATUS_MESSAGES, OCPResult
 
-__all__ = ["OCPResult", "solve_ocp", "STATUS_MESSAGES"]
-
-STATUS_MESSAGES = {
-    0: "converged: the change of the nodal states fell below tol",
-    1: "iteration limit reached before convergence",
-    2: "non-finite values (NaN or overflow) in the iteration",
-    3: "diverging: the step norm grew without bound",
-    4: "unresolved: the highest Legendre coefficients are not small (a spurious fixed point)",
-    5: "singular linear system",
-    6: "control Hessian of the Hamiltonian not positive definite (Newton step undefined)",
-}
+__all__ = ["solve_ocp"]
 
 # A converged step that is this much larger than the smallest one seen is diverging.
 _DIVERGENCE_GROWTH = 1e6
 _NO_CURVATURE = (np.zeros((0, 0, 0)),) * 3  # the paper's iteration drops the curvature term
-
-
-@dataclass(repr=False)
-class OCPResult:
-    """Solution of :func:`solve_ocp`, in the manner of scipy's ``solve_bvp`` result.
-
-    Attributes
-    ----------
-    t : ndarray (K,)
-        Collocation times t0 + T (s + 1) / 2 at the JGL nodes s.
-    x, u, lam : ndarray (K, n), (K, m), (K, n)
-        Nodal states, controls and costates.
-    cost : float
-        J of the nodal solution (quadrature with the integrals of the Lagrange basis).
-    iterations : int
-        Linear systems solved.
-    step_norms : ndarray
-        L2 norm of the change of the nodal states at each iteration.
-    success : bool
-    status : int
-        Key of :data:`STATUS_MESSAGES`.
-    message : str
-    tail_ratio : float or None
-        Largest ratio, over states and controls, of the three highest Legendre coefficients to
-        the largest one (computed for converged iterations): a resolution diagnostic.
-    """
-
-    t: np.ndarray
-    x: np.ndarray
-    u: np.ndarray
-    lam: np.ndarray
-    cost: float
-    iterations: int
-    step_norms: np.ndarray
-    success: bool
-    status: int
-    message: str
-    nodes: np.ndarray = field(repr=False)
-    linear_solver: ReusedLUSolver = field(repr=False)
-    _barycentric: np.ndarray = field(repr=False)
-    tail_ratio: float | None = None
-
-    @property
-    def t0(self) -> float:
-        return float(self.t[0])
-
-    @property
-    def horizon(self) -> float:
-        return float(self.t[-1] - self.t[0])
-
-    def _node_coordinate(self, t):
-        return 2.0 * (np.asarray(t, dtype=float) - self.t[0]) / self.horizon - 1.0
-
-    def interpolate(self, t, *, costate=False):
-        """States and controls (and costates if asked) interpolated at times ``t``.
-
-        Returns ``(x, u)`` or ``(x, u, lam)`` with a leading axis of len(t) (none for a scalar
-        t). Times outside [t0, t0 + T] are clamped to the horizon: a polynomial extrapolates badly.
-        """
-        scalar = np.ndim(t) == 0
-        s = self._node_coordinate(np.atleast_1d(t))
-        np.clip(s, -1.0, 1.0, out=s)
-        basis = interpolation_matrix(self.nodes, s, self._barycentric)
-        out = [basis @ self.x, basis @ self.u] + ([basis @ self.lam] if costate else [])
-        return tuple(v[0] for v in out) if scalar else tuple(out)
-
-    def __repr__(self):
-        return (
-            f"OCPResult(success={self.success}, status={self.status}, message={self.message!r}, "
-            f"cost={self.cost:.10g}, iterations={self.iterations}, degree={len(self.t) - 1})"
-        )
 
 
 @dataclass(frozen=True)
@@ -158,99 +79,6 @@ def _grid(degree, alpha, beta, horizon):
 @lru_cache(maxsize=32)
 def _condensed(degree, alpha, beta, horizon, n, pairs):
     return CondensedCollocation(_grid(degree, alpha, beta, horizon).diff, n, pairs)
-
-
-# Option sets (each value with its type) that passed _check_options: a receding-horizon
-# controller solves with the same options at every decision, and their validation (the nodes'
-# among them) would cost more than a warm iteration's assembly.
-_VALID_OPTIONS: set = set()
-
-
-def _check_inputs(problem, x0, t0, options):
-    """Validated (x0, t0); raises TypeError / ValueError naming the offending argument."""
-    if not isinstance(problem, OptimalControlProblem):
-        raise TypeError(f"problem must be an OptimalControlProblem, got {type(problem).__name__}")
-    x0 = float_array("x0", x0)
-    if x0.shape != (problem.n_states,):
-        raise ValueError(f"x0 must have shape ({problem.n_states},), got {x0.shape}")
-    if not math.isfinite(x0.sum()) and not np.all(np.isfinite(x0)):
-        raise ValueError(f"x0 contains NaN or inf: {x0}")
-    t0 = real_scalar("t0", t0)
-    if not math.isfinite(t0):
-        raise ValueError(f"t0 must be finite, got {t0!r}")
-    try:
-        key = tuple((type(value), value) for value in options.values())
-        known = key in _VALID_OPTIONS
-    except TypeError:  # an unhashable option: validated (and rejected) below
-        key, known = None, False
-    if not known:
-        _check_options(options)
-        if key is not None and len(_VALID_OPTIONS) < 256:
-            _VALID_OPTIONS.add(key)
-    return x0, t0
-
-
-def _check_options(options):
-    """TypeError / ValueError naming the first invalid solver option."""
-    integer_at_least("degree", options["degree"], 2)
-    jgl_nodes(options["degree"], options["alpha"], options["beta"])  # validates alpha, beta
-    for name, choices in (("method", ("newton", "ql")), ("terminal_costate", ("exact", "paper"))):
-        if not (isinstance(options[name], str) and options[name] in choices):
-            raise ValueError(f"{name} must be one of {choices}, got {options[name]!r}")
-    for name in ("tol", "max_tail_ratio"):
-        value = real_scalar(name, options[name])
-        if not (np.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {options[name]!r}")
-    integer_at_least("max_iter", options["max_iter"], 1)
-
-
-def _guess_part(name, value, shape):
-    value = float_array(f"guess {name}", value)
-    try:
-        value = np.array(np.broadcast_to(value, shape))
-    except ValueError:
-        raise ValueError(
-            f"guess {name} must have shape {shape} (nodal values) or broadcast to it, "
-            f"got shape {value.shape}"
-        ) from None
-    if not np.all(np.isfinite(value)):
-        raise ValueError(f"guess {name} contains NaN or inf")
-    return value
-
-
-def _initial_guess(problem, guess, t, x_desired, u_desired):
-    """Nodal (x, u, lam) from a guess: None, an OCPResult, or a (x, u[, lam]) tuple."""
-    k, n, m = len(t), problem.n_states, problem.n_controls
-    shapes = ((k, n), (k, m), (k, n))
-    if guess is None:
-        return np.array(x_desired, dtype=float), np.array(u_desired, dtype=float), np.zeros((k, n))
-    if isinstance(guess, OCPResult):
-        found = (guess.x.shape[1:], guess.u.shape[1:])
-        if found != ((n,), (m,)):
-            raise ValueError(
-                f"guess is the OCPResult of another problem: it has {found[0]} states and "
-                f"{found[1]} controls per node, this problem ({n},) and ({m},)"
-            )
-        values = guess.interpolate(t, costate=True)  # fresh arrays from the interpolation
-        # A sum is finite when every entry is (NaN and inf propagate); the elementwise test
-        # only runs to tell an overflowing sum of finite values from a non-finite entry.
-        if not all(math.isfinite(v.sum()) or np.isfinite(v).all() for v in values):
-            raise ValueError(
-                f"guess is an OCPResult with NaN or inf values (status {guess.status}: "
-                f"{guess.message}); warm-start only from a successful result"
-            )
-        return values
-    if not isinstance(guess, tuple | list) or not 2 <= len(guess) <= 3:
-        raise TypeError(
-            "guess must be None, an OCPResult or a tuple (x, u[, lam]), "
-            f"got {type(guess).__name__}"
-            + (f" of length {len(guess)}" if isinstance(guess, tuple | list) else "")
-        )
-    parts = list(guess) + [np.zeros((k, n))] * (3 - len(guess))
-    return tuple(
-        _guess_part(name, value, shape)
-        for name, value, shape in zip(("x", "u", "lam"), parts, shapes, strict=True)
-    )
 
 
 def _running_weight(q, cross, r):
@@ -293,6 +121,8 @@ def _tail_ratio(grid, values):
     return float((coefficients[-3:].max(axis=0) / head).max())
 
 
+# The continuation's stages: the bounds widened by these fractions of the amount by which the
+# unbounded solution exceeds them, then the bounds themselves.
 def solve_ocp(
     problem: OptimalControlProblem,
     x0,
@@ -308,6 +138,7 @@ def solve_ocp(
     terminal_costate: str = "exact",
     max_tail_ratio: float = 0.25,
     use_kernels: bool = True,
+    bounds_continuation: bool = True,
 ) -> OCPResult:
     """Solve an optimal control problem on [t0, t0 + T] by pseudospectral collocation.
 
@@ -349,6 +180,14 @@ def solve_ocp(
         return float64 arrays (default); False runs the numpy reference. The setting also
         selects the linear solver's refinement (compiled or LAPACK / numpy) of a cold solve;
         a warm start keeps the linear solver of its guess, and with it that choice.
+    bounds_continuation : bool
+        With control bounds and a guess that is not an OCPResult: first solve without the
+        bounds, then close them in stages (:data:`_CONTINUATION`), each bounded (semismooth
+        Newton) iteration warm-started from the previous stage, projected onto its box
+        (default). A stage that fails hands over to the problem's bounds from the last stage
+        that converged; an unbounded phase that fails, to the bounded iteration from the guess.
+        The iterations of all stages count towards ``max_iter``. False, and a warm start from
+        an OCPResult, run the bounded iteration from the guess.
 
     Returns
     -------
@@ -375,14 +214,16 @@ def solve_ocp(
         terminal_costate=terminal_costate,
         max_tail_ratio=max_tail_ratio,
     )
-    x0, t0 = _check_inputs(problem, x0, t0, options)
+    x0, t0 = check_inputs(problem, x0, t0, options)
+    if not isinstance(bounds_continuation, bool | np.bool_):
+        raise TypeError(f"bounds_continuation must be a bool, got {bounds_continuation!r}")
     n, horizon = problem.n_states, problem.horizon
     key = (int(degree), float(alpha), float(beta), horizon)
     grid = _grid(*key)
     t = t0 + 0.5 * horizon * (grid.nodes + 1.0)
     references = problem.check_outputs("references", None, None, t)
     x_desired, u_desired = (np.asarray(v, dtype=float) for v in references)
-    x, u, lam = _initial_guess(problem, guess, t, x_desired, u_desired)
+    x, u, lam = initial_guess(problem, guess, t, x_desired, u_desired)
     # A warm start also reuses the previous solve's LU factors (as a preconditioner only).
     linear_solver = (
         guess.linear_solver
@@ -399,51 +240,107 @@ def solve_ocp(
     terminal_rhs = -terminal_scale * (
         problem.terminal_map.T @ problem.terminal_weight @ problem.terminal_target
     )
+    problem_bounds = problem.control_bounds
+    phases = [problem_bounds]
+    if problem_bounds is not None:
+        # The dynamics are linearised about controls inside the box (the model may be
+        # undefined outside it).
+        u = np.clip(u, *problem_bounds)
+        if bounds_continuation and not isinstance(guess, OCPResult):
+            phases = [None]
+    start = (x, u, lam)
+    active = None
     system = None
     step_norms = []
     status = 1
     iterations = 0
-    while iterations < max_iter:
-        iterations += 1
-        # The callbacks' outputs are checked on the first iteration of the problem's first
-        # solve (shape and dtype); after that these are plain calls.
-        f = problem.check_outputs("dynamics", x, u, t)
-        if not _all_finite(f):
-            status = 2
-            break
-        a, b = problem.check_outputs("jacobians", x, u, t)
-        if system is None or not system.layout.holds(a, b):
-            layout = _condensed(*key, n, kinematic_pairs(a, b))
-            system = layout.bind(terminal_block, terminal_rhs, x0, use_kernels=use_kernels)
-        curvature = _NO_CURVATURE
-        if method == "newton":
-            curvature = problem.check_outputs("lagrangian_hessian", x, u, t, lam)
-        # The control eliminated node by node (A~, W, G^ and the right-hand sides), compiled
-        # for float64 callbacks; the same functions in numpy otherwise.
-        terms = kernels if use_kernels and _all_float64(f, a, b, *curvature) else elimination
-        ok, a_tilde, coupling, g_hat, rhs_x, rhs_lam, solved = terms.stationarity_terms(
-            f, a, b, x, u, x_desired, u_desired, running_weight, q, cross, r, *curvature
-        )
-        if not ok:
-            status = 6
-            break
-        try:
-            x_new, lam_new = system.solve(linear_solver, a_tilde, coupling, g_hat, rhs_x, rhs_lam)
-        except SingularMatrixError:
-            status = 5
-            break
-        u_new, step, finite = terms.control_update(u, solved, lam_new, x_new, x)
-        if not finite:
-            status = 2
-            break
-        step_norms.append(step)
-        x, u, lam = x_new, u_new, lam_new
-        if step < tol:
-            status = 0
-            break
-        if step > _DIVERGENCE_GROWTH * max(min(step_norms), tol):
-            status = 3
-            break
+    while phases:
+        bounds = phases.pop(0)
+        # Each stage is its own semismooth Newton iteration.
+        active_sets = None if bounds is None else ActiveSets()
+        status = 1
+        while iterations < max_iter:
+            iterations += 1
+            # The callbacks' outputs are checked on the first iteration of the problem's first
+            # solve (shape and dtype); after that these are plain calls.
+            f = problem.check_outputs("dynamics", x, u, t)
+            if not _all_finite(f):
+                status = 2
+                break
+            a, b = problem.check_outputs("jacobians", x, u, t)
+            if system is None or not system.layout.holds(a, b):
+                layout = _condensed(*key, n, kinematic_pairs(a, b))
+                system = layout.bind(terminal_block, terminal_rhs, x0, use_kernels=use_kernels)
+            curvature = _NO_CURVATURE
+            if method == "newton":
+                curvature = problem.check_outputs("lagrangian_hessian", x, u, t, lam)
+            # The control eliminated node by node (A~, W, G^ and the right-hand sides), compiled
+            # for float64 callbacks; the same functions in numpy otherwise.
+            terms = kernels if use_kernels and _all_float64(f, a, b, *curvature) else elimination
+            if bounds is None:
+                ok, a_tilde, coupling, g_hat, rhs_x, rhs_lam, solved = terms.stationarity_terms(
+                    f, a, b, x, u, x_desired, u_desired, running_weight, q, cross, r, *curvature
+                )
+            else:
+                ok, a_tilde, coupling, g_hat, rhs_x, rhs_lam, solved, active = (
+                    terms.box_stationarity_terms(
+                        f, a, b, x, u, lam, x_desired, u_desired, running_weight, q, cross, r,
+                        *curvature, *bounds,
+                    )
+                )  # fmt: skip
+            if not ok:
+                status = 6
+                break
+            try:
+                x_new, lam_new = system.solve(
+                    linear_solver, a_tilde, coupling, g_hat, rhs_x, rhs_lam
+                )
+            except SingularMatrixError:
+                status = 5
+                break
+            u_new, step, finite = terms.control_update(u, solved, lam_new, x_new, x)
+            if not finite:
+                status = 2
+                break
+            step_norms.append(step)
+            x, u, lam = x_new, u_new, lam_new
+            if bounds is not None:
+                # Exactly on the bounds (u + (bound - u) is the bound only up to rounding).
+                u = np.where(active > 0, bounds[1], np.where(active < 0, bounds[0], u))
+                changed = active_sets.record(active, step)
+                if active_sets.returns >= MAX_ACTIVE_SET_RETURNS:
+                    status = 7
+                    break
+                if step < tol and not changed:
+                    status = 0
+                    break
+                if step > _DIVERGENCE_GROWTH * max(active_sets.smallest_step, tol):
+                    status = 3
+                    break
+                continue
+            if step < tol:
+                status = 0
+                break
+            if step > _DIVERGENCE_GROWTH * max(min(step_norms), tol):
+                status = 3
+                break
+        if bounds is None and problem_bounds is not None:
+            # The unbounded first phase of a continuation: from its solution the bounds close
+            # in stages; when it failed, the bounded iteration starts from the guess.
+            phases = continuation_stages(u, problem_bounds) if status == 0 else [problem_bounds]
+            if status == 0:
+                start = (x, np.clip(u, *phases[0]), lam)
+            x, u, lam = start
+        elif phases and status != 0:
+            # A stage that failed: the problem's own bounds from the last stage that converged.
+            phases = phases[-1:]
+            x, u, lam = start[0], np.clip(start[1], *problem_bounds), start[2]
+        elif phases:
+            start = (x, np.clip(u, *phases[0]), lam)
+    if problem_bounds is not None:
+        u = np.clip(u, *problem_bounds)  # free components end inside the box up to the tol
+        if status == 1 and active_sets.returns:
+            status = 7
 
     cost = float(
         grid.weights
@@ -465,6 +362,9 @@ def solve_ocp(
         linear_solver=linear_solver,
         _barycentric=grid.barycentric,
     )
+    if problem_bounds is not None:
+        result.control_bounds = problem_bounds
+        result.active = None if active is None else active != 0
     if status == 0:
         result.tail_ratio = _tail_ratio(grid, np.concatenate([x, u], axis=1))
         if result.tail_ratio > max_tail_ratio:

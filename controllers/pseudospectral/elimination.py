@@ -41,14 +41,9 @@ def positive_definite_solve(matrices, rhs):
     return np.linalg.solve(matrices, rhs)
 
 
-def stationarity_terms(f, a, b, x, u, x_desired, u_desired, weight, q, cross, r, h_xx, h_xu, h_uu):
-    """The coefficients of the collocated system of one iteration.
-
-    Parameters and returns as :func:`controllers.pseudospectral.kernels.stationarity_terms`:
-    ``weight`` is [[Qᵀ, N], [Nᵀ, Rᵀ]], ``h_*`` the curvature blocks (K = 0 leading size for the
-    paper's iteration), and the result is ``(ok, a_tilde, w, g_hat, rhs_x, rhs_lam, solved)``
-    with ``ok`` False (and the rest None) when a G_uu is not positive definite.
-    """
+def _cost_terms(x, u, x_desired, u_desired, weight, q, cross, r, h_xx, h_xu, h_uu):
+    """The running cost's gradient split into (r_x, r_u), and the Hamiltonian's blocks G_xx,
+    G_xu, G_uu at every node (with the dynamics' curvature for Newton)."""
     k, n = x.shape
     m = u.shape[1]
     gradient = np.concatenate([x - x_desired, u - u_desired], axis=1) @ weight
@@ -59,6 +54,21 @@ def stationarity_terms(f, a, b, x, u, x_desired, u_desired, weight, q, cross, r,
         g_xx = np.broadcast_to(q, (k, n, n))
         g_xu = np.broadcast_to(cross, (k, n, m))
         g_uu = np.broadcast_to(r, (k, m, m))
+    return r_x, r_u, g_xx, g_xu, g_uu
+
+
+def stationarity_terms(f, a, b, x, u, x_desired, u_desired, weight, q, cross, r, h_xx, h_xu, h_uu):
+    """The coefficients of the collocated system of one iteration.
+
+    Parameters and returns as :func:`controllers.pseudospectral.kernels.stationarity_terms`:
+    ``weight`` is [[Qᵀ, N], [Nᵀ, Rᵀ]], ``h_*`` the curvature blocks (K = 0 leading size for the
+    paper's iteration), and the result is ``(ok, a_tilde, w, g_hat, rhs_x, rhs_lam, solved)``
+    with ``ok`` False (and the rest None) when a G_uu is not positive definite.
+    """
+    n = x.shape[1]
+    r_x, r_u, g_xx, g_xu, g_uu = _cost_terms(
+        x, u, x_desired, u_desired, weight, q, cross, r, h_xx, h_xu, h_uu
+    )
     stacked = np.concatenate([np.swapaxes(b, 1, 2), np.swapaxes(g_xu, 1, 2), r_u[:, :, None]], 2)
     solved = positive_definite_solve(g_uu, stacked)
     if solved is None:
@@ -86,14 +96,9 @@ def box_stationarity_terms(
     """
     k, n = x.shape
     m = u.shape[1]
-    gradient = np.concatenate([x - x_desired, u - u_desired], axis=1) @ weight
-    r_x, r_u = gradient[:, :n], gradient[:, n:]
-    if h_xx.shape[0]:
-        g_xx, g_xu, g_uu = q + h_xx, cross + h_xu, r + h_uu
-    else:
-        g_xx = np.broadcast_to(q, (k, n, n))
-        g_xu = np.broadcast_to(cross, (k, n, m))
-        g_uu = np.broadcast_to(r, (k, m, m))
+    r_x, r_u, g_xx, g_xu, g_uu = _cost_terms(
+        x, u, x_desired, u_desired, weight, q, cross, r, h_xx, h_xu, h_uu
+    )
     diagonal = np.diagonal(g_uu, axis1=1, axis2=2)
     if not np.all(diagonal > 0.0):
         return (False,) + (None,) * 7

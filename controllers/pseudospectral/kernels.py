@@ -72,6 +72,32 @@ def _cholesky_solve(chol, column):
 
 
 @njit(**_JIT)
+def _node_cost_terms(
+    node, x, u, x_desired, u_desired, weight, cross, r, h_xu, h_uu, newton,
+    deviation, gradient, g_xu, g_uu,
+):  # fmt: skip
+    """At one node: the deviation [dx, du], the running cost's gradient [dx, du] @ weight, and
+    the Hamiltonian's blocks G_xu and G_uu (with the dynamics' curvature for Newton), written
+    into the work arrays."""
+    n, m = x.shape[1], u.shape[1]
+    for i in range(n):
+        deviation[i] = x[node, i] - x_desired[node, i]
+    for i in range(m):
+        deviation[n + i] = u[node, i] - u_desired[node, i]
+    for j in range(n + m):
+        s = 0.0
+        for i in range(n + m):
+            s += deviation[i] * weight[i, j]
+        gradient[j] = s
+    for i in range(n):
+        for j in range(m):
+            g_xu[i, j] = cross[i, j] + h_xu[node, i, j] if newton else cross[i, j]
+    for i in range(m):
+        for j in range(m):
+            g_uu[i, j] = r[i, j] + h_uu[node, i, j] if newton else r[i, j]
+
+
+@njit(**_JIT)
 def stationarity_terms(f, a, b, x, u, x_desired, u_desired, weight, q, cross, r, h_xx, h_xu, h_uu):
     """Node-local elimination of the control: the coefficients of the collocated system.
 
@@ -116,21 +142,10 @@ def stationarity_terms(f, a, b, x, u, x_desired, u_desired, weight, q, cross, r,
     chol = np.zeros((m, m))
     column = np.empty(m)
     for node in range(k):
-        for i in range(n):
-            deviation[i] = x[node, i] - x_desired[node, i]
-        for i in range(m):
-            deviation[n + i] = u[node, i] - u_desired[node, i]
-        for j in range(n + m):
-            s = 0.0
-            for i in range(n + m):
-                s += deviation[i] * weight[i, j]
-            gradient[j] = s
-        for i in range(n):
-            for j in range(m):
-                g_xu[i, j] = cross[i, j] + h_xu[node, i, j] if newton else cross[i, j]
-        for i in range(m):
-            for j in range(m):
-                g_uu[i, j] = r[i, j] + h_uu[node, i, j] if newton else r[i, j]
+        _node_cost_terms(
+            node, x, u, x_desired, u_desired, weight, cross, r, h_xu, h_uu, newton,
+            deviation, gradient, g_xu, g_uu,
+        )  # fmt: skip
         # solved = G_uu⁻¹ [Bᵀ, G_xuᵀ, r_u]; m = 1 divides, as the reference does.
         if m == 1:
             if not g_uu[0, 0] > 0.0:
@@ -219,21 +234,10 @@ def box_stationarity_terms(
     chol = np.zeros((m, m))
     column = np.empty(m)
     for node in range(k):
-        for i in range(n):
-            deviation[i] = x[node, i] - x_desired[node, i]
-        for i in range(m):
-            deviation[n + i] = u[node, i] - u_desired[node, i]
-        for j in range(n + m):
-            s = 0.0
-            for i in range(n + m):
-                s += deviation[i] * weight[i, j]
-            gradient[j] = s
-        for i in range(n):
-            for j in range(m):
-                g_xu[i, j] = cross[i, j] + h_xu[node, i, j] if newton else cross[i, j]
-        for i in range(m):
-            for j in range(m):
-                g_uu[i, j] = r[i, j] + h_uu[node, i, j] if newton else r[i, j]
+        _node_cost_terms(
+            node, x, u, x_desired, u_desired, weight, cross, r, h_xu, h_uu, newton,
+            deviation, gradient, g_xu, g_uu,
+        )  # fmt: skip
         # The active set from the trial point of the projection.
         for i in range(m):
             if not g_uu[i, i] > 0.0:

@@ -98,6 +98,57 @@ def _node_cost_terms(
 
 
 @njit(**_JIT)
+def _solve_columns(chol, b_node, g_xu, r_u, solved_node, column):
+    """solved_node = G_uu⁻¹ [Bᵀ, G_xuᵀ, r_u] column by column, G_uu = chol cholᵀ."""
+    n, m = g_xu.shape
+    for c in range(2 * n + 1):
+        for i in range(m):
+            if c < n:
+                column[i] = b_node[c, i]
+            elif c < 2 * n:
+                column[i] = g_xu[c - n, i]
+            else:
+                column[i] = r_u[i]
+        _cholesky_solve(chol, column)
+        for i in range(m):
+            solved_node[i, c] = column[i]
+
+
+@njit(**_JIT)
+def _node_system(
+    node, a, x, q, h_xx, newton, b_node, g_xu, f_node, r_x, solved,
+    a_tilde, w, g_hat, rhs_x, rhs_lam,
+):  # fmt: skip
+    """One node's A~, W, G^ and right-hand sides from ``solved`` and the products [B; G_xu]
+    solved (B, G_xu, f and r_x those of the free controls with the fixed ones' moves in them)."""
+    n, m = g_xu.shape
+    for i in range(n):
+        ax = 0.0
+        gx = 0.0
+        for j in range(n):
+            bw = 0.0
+            bg = 0.0
+            gg = 0.0
+            for p in range(m):
+                bw += b_node[i, p] * solved[node, p, j]
+                bg += b_node[i, p] * solved[node, p, n + j]
+                gg += g_xu[i, p] * solved[node, p, n + j]
+            w[node, i, j] = bw
+            a_tilde[node, i, j] = a[node, i, j] - bg
+            g_xx = q[i, j] + h_xx[node, i, j] if newton else q[i, j]
+            g_hat[node, i, j] = g_xx - gg
+            ax += a_tilde[node, i, j] * x[node, j]
+            gx += g_hat[node, i, j] * x[node, j]
+        br = 0.0
+        gr = 0.0
+        for p in range(m):
+            br += b_node[i, p] * solved[node, p, 2 * n]
+            gr += g_xu[i, p] * solved[node, p, 2 * n]
+        rhs_x[node, i] = f_node[i] - ax - br
+        rhs_lam[node, i] = gx + gr - r_x[i]
+
+
+@njit(**_JIT)
 def stationarity_terms(f, a, b, x, u, x_desired, u_desired, weight, q, cross, r, h_xx, h_xu, h_uu):
     """Node-local elimination of the control: the coefficients of the collocated system.
 
@@ -157,42 +208,12 @@ def stationarity_terms(f, a, b, x, u, x_desired, u_desired, weight, q, cross, r,
         else:
             if not _cholesky(g_uu, chol):
                 return False, a_tilde, w, g_hat, rhs_x, rhs_lam, solved
-            for c in range(2 * n + 1):
-                for i in range(m):
-                    if c < n:
-                        column[i] = b[node, c, i]
-                    elif c < 2 * n:
-                        column[i] = g_xu[c - n, i]
-                    else:
-                        column[i] = gradient[n + i]
-                _cholesky_solve(chol, column)
-                for i in range(m):
-                    solved[node, i, c] = column[i]
+            _solve_columns(chol, b[node], g_xu, gradient[n:], solved[node], column)
         # products = [B; G_xu] solved; A~, W, G^ and the right-hand sides from it.
-        for i in range(n):
-            ax = 0.0
-            gx = 0.0
-            for j in range(n):
-                bw = 0.0
-                bg = 0.0
-                gg = 0.0
-                for p in range(m):
-                    bw += b[node, i, p] * solved[node, p, j]
-                    bg += b[node, i, p] * solved[node, p, n + j]
-                    gg += g_xu[i, p] * solved[node, p, n + j]
-                w[node, i, j] = bw
-                a_tilde[node, i, j] = a[node, i, j] - bg
-                g_xx = q[i, j] + h_xx[node, i, j] if newton else q[i, j]
-                g_hat[node, i, j] = g_xx - gg
-                ax += a_tilde[node, i, j] * x[node, j]
-                gx += g_hat[node, i, j] * x[node, j]
-            br = 0.0
-            gr = 0.0
-            for p in range(m):
-                br += b[node, i, p] * solved[node, p, 2 * n]
-                gr += g_xu[i, p] * solved[node, p, 2 * n]
-            rhs_x[node, i] = f[node, i] - ax - br
-            rhs_lam[node, i] = gx + gr - gradient[i]
+        _node_system(
+            node, a, x, q, h_xx, newton, b[node], g_xu, f[node], gradient[:n], solved,
+            a_tilde, w, g_hat, rhs_x, rhs_lam,
+        )  # fmt: skip
     return True, a_tilde, w, g_hat, rhs_x, rhs_lam, solved
 
 
@@ -280,41 +301,11 @@ def box_stationarity_terms(
                     g_uu_free[i, p] = 1.0 if p == i else 0.0
         if not _cholesky(g_uu_free, chol):
             return False, a_tilde, w, g_hat, rhs_x, rhs_lam, solved, active
-        for c in range(2 * n + 1):
-            for i in range(m):
-                if c < n:
-                    column[i] = b_free[c, i]
-                elif c < 2 * n:
-                    column[i] = g_xu_free[c - n, i]
-                else:
-                    column[i] = r_u_free[i]
-            _cholesky_solve(chol, column)
-            for i in range(m):
-                solved[node, i, c] = column[i]
-        for i in range(n):
-            ax = 0.0
-            gx = 0.0
-            for j in range(n):
-                bw = 0.0
-                bg = 0.0
-                gg = 0.0
-                for p in range(m):
-                    bw += b_free[i, p] * solved[node, p, j]
-                    bg += b_free[i, p] * solved[node, p, n + j]
-                    gg += g_xu_free[i, p] * solved[node, p, n + j]
-                w[node, i, j] = bw
-                a_tilde[node, i, j] = a[node, i, j] - bg
-                g_xx = q[i, j] + h_xx[node, i, j] if newton else q[i, j]
-                g_hat[node, i, j] = g_xx - gg
-                ax += a_tilde[node, i, j] * x[node, j]
-                gx += g_hat[node, i, j] * x[node, j]
-            br = 0.0
-            gr = 0.0
-            for p in range(m):
-                br += b_free[i, p] * solved[node, p, 2 * n]
-                gr += g_xu_free[i, p] * solved[node, p, 2 * n]
-            rhs_x[node, i] = f_fixed[i] - ax - br
-            rhs_lam[node, i] = gx + gr - r_x_fixed[i]
+        _solve_columns(chol, b_free, g_xu_free, r_u_free, solved[node], column)
+        _node_system(
+            node, a, x, q, h_xx, newton, b_free, g_xu_free, f_fixed, r_x_fixed, solved,
+            a_tilde, w, g_hat, rhs_x, rhs_lam,
+        )  # fmt: skip
     return True, a_tilde, w, g_hat, rhs_x, rhs_lam, solved, active
 
 

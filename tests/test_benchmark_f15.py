@@ -46,7 +46,7 @@ def _specs(agents_root):
 
 @pytest.fixture(scope="module")
 def every_kind(agents_root):
-    """Every kind on both faults, 2 seeds, 2 s episodes with the fault at 1 s."""
+    """Every kind on every fault, 2 seeds, 2 s episodes with the fault at 1 s."""
     tasks = bench.episode_tasks([F15], SHORT.values(), {F15: _specs(agents_root)}, SEEDS)
     return tasks, bench.run_tasks(tasks, workers=1, progress=False)
 
@@ -114,7 +114,7 @@ def test_f15_summary_tables_and_plots(every_kind, tmp_path):
     policies = summary["envs"][F15]["policies"]
     assert set(policies) == {"rhc", "rhc+filter", "baseline", "ppo", "ppo+filter"}
     for name, entry in policies.items():
-        assert entry["kind"] in bench.KINDS and entry["episodes"] == 4
+        assert entry["kind"] in bench.KINDS and entry["episodes"] == len(FAULTS) * len(SEEDS)
         assert set(entry["scenarios"]) == set(FAULTS)
         assert set(entry["latency_ms"]) == {"median", "p95", "max"}
         assert set(F15_METRICS) <= set(entry) and entry["loss_of_control"] == 0.0
@@ -135,7 +135,7 @@ def test_cli_benchmarks_the_f15_on_its_own_scenarios(tmp_path, capsys):
     load_script("benchmark.py").main(args)
     out = json.loads(capsys.readouterr().out)
     (entry,) = out["envs"][F15]["policies"].values()
-    assert set(entry["scenarios"]) == set(FAULTS) and entry["episodes"] == 2
+    assert set(entry["scenarios"]) == set(FAULTS) and entry["episodes"] == len(FAULTS)
     config = json.loads((tmp_path / "benchmark_config.json").read_text())
     assert config["episode_kwargs"] == {F15: {"episode_time": 0.4}}
     assert "recovery_s" in (tmp_path / "episodes.csv").read_text().splitlines()[0]

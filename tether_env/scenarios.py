@@ -51,8 +51,15 @@ TETHER_START_STD = (0.1, 0.05, 0.05, 0.02)
 F15_FAULTS = {
     "locked": {"kind": "locked", "target": "stabilator_left"},
     "hard_over": {"kind": "hard_over", "target": "stabilator_left", "value": 5.0 * (np.pi / 180.0)},
+    "loss_of_effectiveness": {
+        "kind": "loss_of_effectiveness",
+        "target": "stabilator_left",
+        "value": 0.05,
+    },
 }
-"""The left stabilator's faults by name (onset set by the scenario)."""
+"""The left stabilator's faults by name (onset set by the scenario): it locks where it is, goes
+hard over to +5 deg, or keeps 5 % of its effectiveness (k = 0.05: nearly a lock, but still
+moving with the command, so the offset b stays 0 and only k tells the fault)."""
 F15_ONSET_S = (8.0, 12.0)
 """Range of the fault's onset (s) in the control scenarios, drawn uniformly per episode."""
 F15_EPISODE_TIME_S = 30.0

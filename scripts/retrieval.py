@@ -6,7 +6,12 @@ S_f = diag(1, 1, 10, 1), u_d = 0.15; rigid-rod prior model) from (0, 0, 1, 0) to
 the rigid model itself, and prints: time to Lambda < 0.1 and < 0.06 (orbits), final Lambda and
 theta, max |theta|, tension range (nondimensional and newtons), total cost J, and solver
 statistics (latency median / p95 / max, iterations, failures, fallbacks).
-``--compare`` adds a sweep of method (Newton, QL) and Jacobi alpha = beta (-0.5, 0, 0.94).
+
+The controller plans within the reel's tensions 0 <= u <= u_max; each plant is also flown with
+the paper's unbounded plan (``--no-paper-variant`` skips it), and the largest difference of the
+two tension histories is printed: on this retrieval the bounds never bind, so both reproduce
+Fig. 2 as published (J equal to a few parts in a million). ``--compare`` adds a sweep of
+method (Newton, QL) and Jacobi alpha = beta (-0.5, 0, 0.94).
 """
 
 import argparse
@@ -33,7 +38,7 @@ def first_crossing_orbits(times, lengths, level):
     return None if below.size == 0 else float(times[below[0]] / (2.0 * math.pi))
 
 
-def run(plant, method="newton", degree=30, alpha=0.94, delay=0.0, seed=0):
+def run(plant, method="newton", degree=30, alpha=0.94, delay=0.0, seed=0, tension_bounds=True):
     """One closed-loop retrieval; returns (metrics dict, episode)."""
     import gymnasium as gym
 
@@ -49,6 +54,7 @@ def run(plant, method="newton", degree=30, alpha=0.94, delay=0.0, seed=0):
         alpha=alpha,
         delay=delay,
         time_unit_seconds=1.0 / task.parameters.orbit_rate,
+        tension_bounds=tension_bounds,
     )
     start = time.perf_counter()
     episode = rollout(env, policy, seed=seed)
@@ -65,6 +71,7 @@ def run(plant, method="newton", degree=30, alpha=0.94, delay=0.0, seed=0):
         "degree": degree,
         "alpha": alpha,
         "delay": delay,
+        "tension_bounds": tension_bounds,
         "orbits_to_0_1": first_crossing_orbits(times, states[:, 2], 0.1),
         "orbits_to_0_06": first_crossing_orbits(times, states[:, 2], 0.06),
         "final_lambda": float(states[-1, 2]),
@@ -95,7 +102,8 @@ def format_run(m):
     return "\n".join(
         [
             f"[{m['plant']}] {m['method']}, N = {m['degree']}, alpha = beta = {m['alpha']}, "
-            f"delay = {m['delay']}",
+            f"delay = {m['delay']}, "
+            + ("plan within 0 <= u <= u_max" if m["tension_bounds"] else "paper's unbounded plan"),
             f"  Lambda < 0.1: {orbits(m['orbits_to_0_1'])}   Lambda < 0.06: "
             f"{orbits(m['orbits_to_0_06'])}",
             f"  final Lambda {m['final_lambda']:.4f}, final theta {m['final_theta_deg']:+.2f} deg, "
@@ -108,6 +116,11 @@ def format_run(m):
             f"{m['decisions']} decisions; {m['failures']} failures, {m['fallbacks']} fallbacks; "
             f"wall {m['wall_s']:.2f} s",
         ]
+        + (
+            [f"  largest tension difference from the bounded plan: {difference:.3g}"]
+            if (difference := m.get("max_tension_difference")) is not None
+            else []
+        )
     )
 
 
@@ -172,6 +185,12 @@ def main(argv=None):
         help="plants to run",
     )
     parser.add_argument(
+        "--no-paper-variant",
+        dest="paper_variant",
+        action="store_false",
+        help="do not also fly each plant with the paper's unbounded plan",
+    )
+    parser.add_argument(
         "--compare", action="store_true", help="also sweep method x alpha on the rigid plant"
     )
     parser.add_argument(
@@ -190,6 +209,15 @@ def main(argv=None):
     for plant in args.plants:
         metrics, episodes[plant] = run(plant, **settings)
         runs.append(metrics)
+        if args.paper_variant:
+            paper, paper_episode = run(plant, **settings, tension_bounds=False)
+            paper["max_tension_difference"] = float(
+                np.abs(
+                    episodes[plant].info_array("tension")[1:]
+                    - paper_episode.info_array("tension")[1:]
+                ).max()
+            )
+            runs.append(paper)
     if args.compare:
         for method in ("newton", "ql"):
             for alpha in (-0.5, 0.0, 0.94):

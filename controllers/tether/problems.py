@@ -77,10 +77,16 @@ def retrieval_problem(
     )
 
 
-def task_problem(task, horizon: float = 2.0) -> OptimalControlProblem:
+def task_problem(
+    task, horizon: float = 2.0, *, tension_bounds: bool = True
+) -> OptimalControlProblem:
     """:func:`retrieval_problem` on the objective of a tether environment ``task`` (its Q, R,
-    S_f, x_f and u_d) over ``horizon``."""
-    return retrieval_problem(
+    S_f, x_f and u_d) over ``horizon``.
+
+    ``tension_bounds`` (default True) bounds the planned tension by what the reel can apply,
+    0 <= u <= u_max (a tether cannot push), so that the plan is the one the plant flies; False
+    is the paper's problem, whose plan the environment clips after the fact."""
+    problem = retrieval_problem(
         horizon=horizon,
         Q=task.Q,
         R=task.R,
@@ -88,12 +94,16 @@ def task_problem(task, horizon: float = 2.0) -> OptimalControlProblem:
         x_target=task.x_target,
         u_desired=task.u_desired,
     )
+    return problem.with_control_bounds((0.0, task.u_max)) if tension_bounds else problem
 
 
-def retrieval_oracle(task, x0, guess_times, guess_states, guess_controls, *, degree=160):
+def retrieval_oracle(
+    task, x0, guess_times, guess_states, guess_controls, *, degree=160, tension_bounds=True
+):
     """The open-loop optimum of a whole retrieval episode: the solver with the episode as its
     horizon, at high degree, on the task's objective (the best any policy can do on the rigid
-    model with continuous control).
+    model with continuous control within the reel's tension bounds, or without them when
+    ``tension_bounds`` is False: see :func:`task_problem`).
 
     Newton diverges over two orbits from a constant guess (the retrieval is open-loop
     unstable), so the guess is a trajectory, e.g. a closed-loop receding-horizon run:
@@ -102,7 +112,7 @@ def retrieval_oracle(task, x0, guess_times, guess_states, guess_controls, *, deg
     """
     from controllers.pseudospectral import jgl_nodes, solve_ocp
 
-    problem = task_problem(task, horizon=task.episode_time)
+    problem = task_problem(task, horizon=task.episode_time, tension_bounds=tension_bounds)
     times = np.asarray(guess_times, dtype=float)
     controls = np.asarray(guess_controls, dtype=float).reshape(-1)
     nodes_t = 0.5 * task.episode_time * (jgl_nodes(degree) + 1.0)

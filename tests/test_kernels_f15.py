@@ -27,10 +27,19 @@ MISMATCHED = F15Params(
 )
 
 
-@pytest.fixture(scope="module", params=["default", "mismatched"])
+# JSBSim's Earth at the equator, where the environment's JSBSim truth starts (off it the Coriolis
+# term leaves no wings-level trim; tests/test_f15_gravity.py checks a point at 0.7 rad).
+PARAMETERS = {
+    "default": F15Params(),
+    "mismatched": MISMATCHED,
+    "jsbsim_faithful": F15Params.jsbsim_faithful(),
+}
+
+
+@pytest.fixture(scope="module", params=list(PARAMETERS))
 def plants(request):
     """(kernel plant, reference plant) built from the same parameters."""
-    params = F15Params() if request.param == "default" else MISMATCHED
+    params = PARAMETERS[request.param]
     return F15Plant(params), F15Plant(params, use_kernels=False)
 
 

@@ -1,10 +1,12 @@
 """F-15-like fighter: 6-DOF rigid body with JSBSim's public aerodynamics, engines and actuators.
 
-Flat, non-rotating Earth; ISA atmosphere; constant gravity; two engines with a first-order spool
-lag; four actuators (left stabilator, right stabilator, aileron, rudder) with first-order lag,
-position and rate limits. Everything is vectorised over a leading batch axis and accepts
-complex input (complex-step Jacobians), so one call propagates a whole set of sigma points or
-a batch of environments. US customary units (ft, slug, lbf, s), angles in radians.
+Flat Earth; ISA atmosphere; constant gravity by default, or JSBSim's gravity and Earth
+rotation (``F15Params(gravity_model="jsbsim")``, :mod:`tether_env.physics.earth`); two engines
+with a first-order spool lag; four actuators (left stabilator, right stabilator, aileron,
+rudder) with first-order lag, position and rate limits. Everything is vectorised over a
+leading batch axis and accepts complex input (complex-step Jacobians), so one call propagates a
+whole set of sigma points or a batch of environments. US customary units (ft, slug, lbf, s),
+angles in radians.
 
 State ``x`` (:data:`STATE_NAMES`, 19 components)::
 
@@ -31,6 +33,8 @@ Modelling choices beyond the JSBSim file (see :class:`F15Params`):
   reproduces JSBSim exactly), and the lift of each half acts at ``stabilator_arm_ft`` from the
   plane of symmetry, adding a rolling moment ``qbar S (CLδe / 2)(δ_left - δ_right) y_s``.
 * CLq: see :func:`tether_env.physics.f15_data.load_f15_data` (default: sign corrected).
+* :meth:`F15Params.jsbsim_faithful` replicates JSBSim's own f15 where we deliberately differ:
+  its file's sign of CLq and its gravity and rotating Earth.
 * The angle-of-attack-rate terms (CLα̇, Cmα̇) are solved exactly: lift is linear in α̇ and α̇ is
   linear in the body accelerations, so α̇ follows from one scalar equation, where JSBSim uses
   the previous time step's α̇.
@@ -49,6 +53,7 @@ from typing import Literal
 import numpy as np
 import scipy.optimize
 
+from tether_env.physics import earth
 from tether_env.physics.atmosphere import calibrated_to_true_airspeed, isa
 from tether_env.physics.f15_data import AERO_AXES, F15Data, load_f15_data
 from tether_env.physics.f15_kernels import (
@@ -129,8 +134,18 @@ class F15Params:
         Lateral distance of each stabilator half's centre of lift from the plane of symmetry:
         8.6 ft = 0.2 b, the centroid (about 42 % of the exposed semi-span) of a panel between the
         tail booms (about 4.7 ft) and the 14.1 ft semi-span of the F-15's 28.25 ft stabilator.
+    gravity_model : {"constant", "jsbsim"}
+        "constant": ``gravity_fps2`` along the local vertical, no Earth rotation (a flat,
+        non-rotating Earth). "jsbsim": the gravity JSBSim flies its f15 in, at the height of the
+        state and the latitude ``latitude_rad`` of the origin (:mod:`tether_env.physics.earth`):
+        WGS84 gravitation with the J2 term plus the centripetal acceleration of the Earth's
+        rotation, and the Coriolis acceleration -2 Ω × v in the velocity equation. The
+        velocities stay relative to the Earth, as JSBSim's are.
     gravity_fps2 : float
-        Constant gravitational acceleration.
+        Gravitational acceleration of the "constant" model.
+    latitude_rad : float
+        Geodetic latitude of the flat Earth's origin for the "jsbsim" model; 0, the equator, is
+        where :class:`~tether_env.envs.f15_jsbsim.JSBSimF15` starts JSBSim.
     """
 
     clq_sign: Literal["physical", "jsbsim"] = "physical"
@@ -141,7 +156,27 @@ class F15Params:
     actuator_time_constant: tuple = (0.05, 0.05, 0.05, 0.05)
     engine_time_constant: float = 1.0
     stabilator_arm_ft: float = 8.6
+    gravity_model: Literal["constant", "jsbsim"] = "constant"
     gravity_fps2: float = 32.174049
+    latitude_rad: float = 0.0
+
+    def __post_init__(self):
+        if self.gravity_model not in ("constant", "jsbsim"):
+            raise ValueError(
+                f"gravity_model must be 'constant' or 'jsbsim', got {self.gravity_model!r}"
+            )
+
+    @classmethod
+    def jsbsim_faithful(cls, **overrides) -> "F15Params":
+        """The parameters that replicate JSBSim's own f15 where our defaults differ on purpose:
+        the file's sign of CLq (``clq_sign="jsbsim"``) and JSBSim's gravity and rotating Earth
+        (``gravity_model="jsbsim"``); ``overrides`` sets any other field.
+
+        The other differences of :mod:`tether_env.envs.f15_jsbsim` remain (fuel burn, spool
+        dynamics, the FCS's yaw damper, and, the largest in a pitch doublet, our actuators'
+        0.05 s lag, kept because RK4 is stable only for steps below 2.8 time constants and the
+        filters take 0.02 s steps)."""
+        return cls(**{"clq_sign": "jsbsim", "gravity_model": "jsbsim", **overrides})
 
 
 @dataclass(frozen=True)
@@ -338,6 +373,9 @@ class F15Plant:
         self._surface_max_col = self.surface_max[:, None]
         self._surface_rate_col = self.surface_rate[:, None]
         self.nominal_parameters = NOMINAL_PARAMETERS.copy()
+        self._earth_origin = earth.origin(prm.latitude_rad)
+        self._earth_rate = earth.earth_rate(prm.latitude_rad)
+        self._earth_radii = earth.radii(prm.latitude_rad)
         self.use_kernels = bool(use_kernels)
         self._kernel_model = pack_model(self)
         self._kernel_arrays = flatten_model(self._kernel_model)
@@ -479,13 +517,32 @@ class F15Plant:
         arms = self._engine_arms
         total_thrust = thrust[0] + thrust[1]
 
-        g = prm.gravity_fps2
-        gx = g * 2 * (q1 * q3 - q0 * q2)
-        gy = g * 2 * (q2 * q3 + q0 * q1)
-        gz = g * (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
-        cor_x = qq * ww - rr * vv
-        cor_y = rr * uu - pp * ww
-        cor_z = pp * vv - qq * uu
+        # Body components of the local north and down (rows of the body-to-NED matrix).
+        north_x = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+        north_y = 2 * (q1 * q2 - q0 * q3)
+        north_z = 2 * (q1 * q3 + q0 * q2)
+        down_x = 2 * (q1 * q3 - q0 * q2)
+        down_y = 2 * (q2 * q3 + q0 * q1)
+        down_z = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+        if prm.gravity_model == "constant":
+            g = prm.gravity_fps2
+            gx, gy, gz = g * down_x, g * down_y, g * down_z
+            cor_x = qq * ww - rr * vv
+            cor_y = rr * uu - pp * ww
+            cor_z = pp * vv - qq * uu
+        else:
+            g_north, g_down = earth.apparent_gravity(altitude, *self._earth_origin)
+            gx = g_north * north_x + g_down * down_x
+            gy = g_north * north_y + g_down * down_y
+            gz = g_north * north_z + g_down * down_z
+            # Velocity relative to the rotating Earth: (ω + 2 Ω) × v, as JSBSim's FGAccelerations.
+            earth_north, earth_down = self._earth_rate
+            wx = pp + 2 * (earth_north * north_x + earth_down * down_x)
+            wy = qq + 2 * (earth_north * north_y + earth_down * down_y)
+            wz = rr + 2 * (earth_north * north_z + earth_down * down_z)
+            cor_x = wy * ww - wz * vv
+            cor_y = wz * uu - wx * ww
+            cor_z = wx * vv - wy * uu
         m = self._mass
         ax_static = (fx[0] + total_thrust) / m + gx - cor_x
         az_static = fz[0] / m + gz - cor_z
@@ -513,14 +570,25 @@ class F15Plant:
         north = uu + 2 * (q0 * c1 + q2 * c3 - q3 * c2)
         east = vv + 2 * (q0 * c2 + q3 * c1 - q1 * c3)
         down = ww + 2 * (q0 * c3 + q1 * c2 - q2 * c1)
+        # The quaternion is the attitude against the local level, p, q, r the rates against the
+        # Earth: on the curved Earth the level turns under the aircraft (the transport rate).
+        level_p, level_q, level_r = pp, qq, rr
+        if prm.gravity_model == "jsbsim":
+            rho_n, rho_e, rho_d = earth.transport_rate(north, east, altitude, *self._earth_radii)
+            east_x = 2 * (q1 * q2 + q0 * q3)
+            east_y = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+            east_z = 2 * (q2 * q3 - q0 * q1)
+            level_p = pp - (rho_n * north_x + rho_e * east_x + rho_d * down_x)
+            level_q = qq - (rho_n * north_y + rho_e * east_y + rho_d * down_y)
+            level_r = rr - (rho_n * north_z + rho_e * east_z + rho_d * down_z)
         xdot = np.array(
             [
                 north, east, -down,
                 force_x / m + gx - cor_x, force_y / m + gy - cor_y, force_z / m + gz - cor_z,
-                -0.5 * (pp * q1 + qq * q2 + rr * q3),
-                0.5 * (pp * q0 + rr * q2 - qq * q3),
-                0.5 * (qq * q0 - rr * q1 + pp * q3),
-                0.5 * (rr * q0 + qq * q1 - pp * q2),
+                -0.5 * (level_p * q1 + level_q * q2 + level_r * q3),
+                0.5 * (level_p * q0 + level_r * q2 - level_q * q3),
+                0.5 * (level_q * q0 - level_r * q1 + level_p * q3),
+                0.5 * (level_r * q0 + level_q * q1 - level_p * q2),
                 omega_dot[0], omega_dot[1], omega_dot[2],
                 power_rate[0], power_rate[1],
                 rate[0], rate[1], rate[2], rate[3],
@@ -679,8 +747,17 @@ class F15Plant:
         res = self.f(x, u, p)
         alpha, stabilator, throttle = solution.x
         inside = 0.0 <= throttle <= 1.0 and self.surface_min[0] <= stabilator <= self.surface_max[0]
-        success = bool(solution.success and inside and np.max(np.abs(res[3:13])) < 1e-8)
-        message = solution.message if inside else "trim needs a control beyond its limits"
+        # Steady: constant velocity and rates. The attitude is constant too on a flat Earth; on
+        # JSBSim's curved one it turns with the local level (the transport rate), as in JSBSim.
+        largest = np.max(np.abs(res[[3, 4, 5, 10, 11, 12]]))
+        success = bool(solution.success and inside and largest < 1e-8)
+        if not inside:
+            message = "trim needs a control beyond its limits"
+        elif solution.success and not success:
+            # Off the equator the Coriolis acceleration pushes a wings-level aircraft sideways.
+            message = f"wings-level flight is not steady here: residual {largest:.3g} in x'"
+        else:
+            message = solution.message
         return TrimResult(x, u, alpha, stabilator, throttle, res, success, solution.status, message)
 
 

@@ -38,6 +38,7 @@ from tether_env.physics.atmosphere import (
     R_AIR,
     T0,
 )
+from tether_env.physics.earth import apparent_gravity, transport_rate
 
 __all__ = [
     "AUXILIARY_NAMES",
@@ -56,7 +57,11 @@ S_ENGINE_ARMS = 12  # 2 x 3 entries, row-major
 S_INERTIA = 18  # 3 x 3, row-major
 S_INERTIA_INV = 27  # 3 x 3, row-major
 S_SURFACE_MIN, S_SURFACE_MAX, S_SURFACE_RATE, S_SURFACE_TAU = 36, 40, 44, 48  # 4 each
-N_SCALARS = 52
+S_ROTATING_EARTH = 52  # 1.0: JSBSim's gravity and Earth rotation, 0.0: constant gravity
+S_ORIGIN = 53  # 4 entries: tether_env.physics.earth.origin of the start latitude
+S_EARTH_RATE = 57  # 2 entries: north and down components of the Earth's rotation
+S_RADII = 59  # 3 entries: tether_env.physics.earth.radii of the start latitude
+N_SCALARS = 62
 
 AUXILIARY_NAMES = (
     "airspeed", "alpha", "beta", "mach", "qbar", "alpha_dot",
@@ -72,6 +77,9 @@ _DRAG, _SIDE, _LIFT, _ROLL, _PITCH, _YAW = range(6)
 _PRESSURE_EXPONENT = G0 / (_LAPSE * R_AIR)
 
 _JIT = {"cache": True, "error_model": "numpy"}  # IEEE results (inf, nan), no Python exceptions
+# The reference's formula compiled for one row: one source for both.
+_apparent_gravity = njit(**_JIT)(apparent_gravity)
+_transport_rate = njit(**_JIT)(transport_rate)
 
 
 class F15KernelModel(NamedTuple):
@@ -80,7 +88,8 @@ class F15KernelModel(NamedTuple):
     Attributes
     ----------
     scalars : ndarray, shape (N_SCALARS,)
-        Mass, gravity, geometry, thrust, time constants, arms, inertia, surface limits (``S_*``).
+        Mass, gravity, geometry, thrust, time constants, arms, inertia, surface limits, the
+        gravity model and its Earth (``S_*``).
     table : ndarray, shape (n_alpha, n_mach, n_coefficients)
         Aerodynamic tables on the union grid, coefficients sorted by group.
     alpha_grid, mach_grid : ndarray
@@ -141,6 +150,10 @@ def pack_model(plant) -> F15KernelModel:
     scalars[S_SURFACE_MAX : S_SURFACE_MAX + 4] = plant.surface_max
     scalars[S_SURFACE_RATE : S_SURFACE_RATE + 4] = plant.surface_rate
     scalars[S_SURFACE_TAU : S_SURFACE_TAU + 4] = plant._tau_col[:, 0]
+    scalars[S_ROTATING_EARTH] = float(prm.gravity_model == "jsbsim")
+    scalars[S_ORIGIN : S_ORIGIN + 4] = plant._earth_origin
+    scalars[S_EARTH_RATE : S_EARTH_RATE + 2] = plant._earth_rate
+    scalars[S_RADII : S_RADII + 3] = plant._earth_radii
     group = np.zeros(len(plant._coefficient_order), dtype=np.int64)
     starts = list(plant._group_starts) + [len(group)]
     for g, start, stop in zip(plant._groups, starts[:-1], starts[1:], strict=True):
@@ -389,13 +402,33 @@ def _derivative(x, u, p, model, variables, groups, xdot, aux):
     thrust1 = s[S_THRUST] * (idle + (1.0 - idle) * mil * (x[14] * x[14]))
     total_thrust = thrust0 + thrust1
 
-    g = s[S_GRAVITY]
-    gx = g * 2 * (q1 * q3 - q0 * q2)
-    gy = g * 2 * (q2 * q3 + q0 * q1)
-    gz = g * (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
-    cor_x = qq * ww - rr * vv
-    cor_y = rr * uu - pp * ww
-    cor_z = pp * vv - qq * uu
+    # Body components of the local north and down (rows of the body-to-NED matrix).
+    north_x = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+    north_y = 2 * (q1 * q2 - q0 * q3)
+    north_z = 2 * (q1 * q3 + q0 * q2)
+    down_x = 2 * (q1 * q3 - q0 * q2)
+    down_y = 2 * (q2 * q3 + q0 * q1)
+    down_z = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    rotating_earth = s[S_ROTATING_EARTH] != 0.0
+    if not rotating_earth:
+        g = s[S_GRAVITY]
+        gx, gy, gz = g * down_x, g * down_y, g * down_z
+        cor_x = qq * ww - rr * vv
+        cor_y = rr * uu - pp * ww
+        cor_z = pp * vv - qq * uu
+    else:
+        o = S_ORIGIN
+        g_north, g_down = _apparent_gravity(altitude, s[o], s[o + 1], s[o + 2], s[o + 3])
+        gx = g_north * north_x + g_down * down_x
+        gy = g_north * north_y + g_down * down_y
+        gz = g_north * north_z + g_down * down_z
+        earth_north, earth_down = s[S_EARTH_RATE], s[S_EARTH_RATE + 1]
+        wx = pp + 2 * (earth_north * north_x + earth_down * down_x)
+        wy = qq + 2 * (earth_north * north_y + earth_down * down_y)
+        wz = rr + 2 * (earth_north * north_z + earth_down * down_z)
+        cor_x = wy * ww - wz * vv
+        cor_y = wz * uu - wx * ww
+        cor_z = wx * vv - wy * uu
     m = s[S_MASS]
     ax_static = (fx0 + total_thrust) / m + gx - cor_x
     az_static = fz0 / m + gz - cor_z
@@ -421,13 +454,23 @@ def _derivative(x, u, p, model, variables, groups, xdot, aux):
     xdot[0] = uu + 2 * (q0 * c1 + q2 * c3 - q3 * c2)
     xdot[1] = vv + 2 * (q0 * c2 + q3 * c1 - q1 * c3)
     xdot[2] = -(ww + 2 * (q0 * c3 + q1 * c2 - q2 * c1))
+    level_p, level_q, level_r = pp, qq, rr
+    if rotating_earth:
+        o = S_RADII
+        rho_n, rho_e, rho_d = _transport_rate(xdot[0], xdot[1], altitude, s[o], s[o + 1], s[o + 2])
+        east_x = 2 * (q1 * q2 + q0 * q3)
+        east_y = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+        east_z = 2 * (q2 * q3 - q0 * q1)
+        level_p = pp - (rho_n * north_x + rho_e * east_x + rho_d * down_x)
+        level_q = qq - (rho_n * north_y + rho_e * east_y + rho_d * down_y)
+        level_r = rr - (rho_n * north_z + rho_e * east_z + rho_d * down_z)
     xdot[3] = force_x / m + gx - cor_x
     xdot[4] = force_y / m + gy - cor_y
     xdot[5] = force_z / m + gz - cor_z
-    xdot[6] = -0.5 * (pp * q1 + qq * q2 + rr * q3)
-    xdot[7] = 0.5 * (pp * q0 + rr * q2 - qq * q3)
-    xdot[8] = 0.5 * (qq * q0 - rr * q1 + pp * q3)
-    xdot[9] = 0.5 * (rr * q0 + qq * q1 - pp * q2)
+    xdot[6] = -0.5 * (level_p * q1 + level_q * q2 + level_r * q3)
+    xdot[7] = 0.5 * (level_p * q0 + level_r * q2 - level_q * q3)
+    xdot[8] = 0.5 * (level_q * q0 - level_r * q1 + level_p * q3)
+    xdot[9] = 0.5 * (level_r * q0 + level_q * q1 - level_p * q2)
     xdot[10] = s[iv] * net_x + s[iv + 1] * net_y + s[iv + 2] * net_z
     xdot[11] = s[iv + 3] * net_x + s[iv + 4] * net_y + s[iv + 5] * net_z
     xdot[12] = s[iv + 6] * net_x + s[iv + 7] * net_y + s[iv + 8] * net_z

@@ -26,6 +26,7 @@ import numpy as np
 from controllers.evaluation import latency_summary
 from controllers.tether import tether_rhc
 from controllers.threads import pin_single_thread
+from tether_env.envs.episode_end import ended_in_loss
 
 PLANTS = {
     "flexible": "tether_env/FlexibleTetherRetrieval-v0",
@@ -82,7 +83,7 @@ def run(plant, method="newton", degree=30, alpha=0.94, delay=0.0, seed=0, tensio
         "min_tension_N": float(task.parameters.tension_to_newtons(tension.min())),
         "max_tension_N": float(task.parameters.tension_to_newtons(tension.max())),
         "cost": -episode.episode_return,
-        "terminated": bool(episode.terminated),
+        "lost": ended_in_loss(episode.infos[-1]),
         "termination_reason": episode.infos[-1]["termination_reason"],
         "latency_ms": latency_summary(latency_ms),
         "iterations_mean": float(np.mean(log.iterations)),
@@ -110,7 +111,7 @@ def format_run(m):
             f"max |theta| {m['max_abs_theta_deg']:.2f} deg",
             f"  tension {m['min_tension']:.3f} .. {m['max_tension']:.3f} "
             f"({m['min_tension_N']:.1f} .. {m['max_tension_N']:.1f} N)   cost J = {m['cost']:.5f}"
-            + (f"   TERMINATED: {m['termination_reason']}" if m["terminated"] else ""),
+            + (f"   TETHER LOST: {m['termination_reason']}" if m["lost"] else ""),
             f"  solver: latency median {lat['median']:.3f} ms, p95 {lat['p95']:.3f} ms, max "
             f"{lat['max']:.3f} ms; {m['iterations_mean']:.2f} iterations/decision over "
             f"{m['decisions']} decisions; {m['failures']} failures, {m['fallbacks']} fallbacks; "

@@ -66,7 +66,7 @@ def test_every_kind_runs_with_well_formed_records(every_kind):
         record = result["record"]
         assert record["steps"] == 20 and len(result["latency_ms"]) == 20
         assert math.isfinite(record["cost"]) and record["cost"] > 0
-        assert not record["terminated"] and not record["success"]  # 20 samples: far from 0.05
+        assert not record["lost"] and not record["success"]  # 20 samples: far from 0.05
         assert record["latency_ms_median"] <= record["latency_ms_p95"] <= record["latency_ms_max"]
         assert record["deadline_misses"] == 0  # the deadline is 8.84 s
         if "trajectory" in result:
@@ -243,7 +243,7 @@ def test_baseline_retrieves_the_paper_task_with_the_law_it_states():
 
     episode = rollout(env, policy, seed=0)
     states = episode.info_array("state")
-    assert episode.truncated and not episode.terminated
+    assert episode.terminated and episode.infos[-1]["termination_reason"] == "episode_end"
     assert abs(states[-1, 2] - 0.05) < SUCCESS_TOLERANCE
     assert np.degrees(np.abs(states[:, 0]).max()) < 45.0
 
@@ -265,7 +265,7 @@ def test_interquartile_mean_across_training_seeds_and_a_reproducible_bootstrap()
                 "slack_steps": 0,
                 "negative_tension_requests": 0,
                 "clipped_actions": 0,
-                "terminated": False,
+                "lost": False,
                 "deadline_misses": 0,
                 "solver_failures": 0,
                 "fallbacks": 0,

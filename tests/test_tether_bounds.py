@@ -46,7 +46,7 @@ def test_both_variants_fly_the_same_retrieval_when_the_plan_fits_the_reel(u_max)
     costs = []
     for bounds in (True, False):
         episode = rollout(env, tether_rhc(env, tension_bounds=bounds), seed=0)
-        assert episode.infos[-1]["termination_reason"] is None
+        assert episode.infos[-1]["termination_reason"] == "episode_end"
         assert not any(info["action_clipped"] for info in episode.infos[1:])
         costs.append(-episode.episode_return)
     assert costs[0] == pytest.approx(costs[1], rel=1e-4)

@@ -151,7 +151,7 @@ def test_rigid_return_is_minus_j():
 
 def test_rigid_paper_retrieval_completes_under_the_baseline_feedback():
     _, rewards, infos = _run(gym.make(RIGID), seed=0, policy=_feedback_action)
-    assert len(rewards) == 1257 and infos[-1]["termination_reason"] is None
+    assert len(rewards) == 1257 and infos[-1]["termination_reason"] == "episode_end"
     assert infos[-1]["state"][2] < 0.06
     assert max(abs(info["state"][0]) for info in infos) < math.radians(20)
     assert 0 < -rewards.sum() < 20
@@ -251,7 +251,9 @@ def test_vector_env_matches_single_env_and_autoresets():
             assert rewards[k] == pytest.approx(r, rel=1e-12)
             assert (terminated[k], truncated[k]) == (te, tr)
             assert info["action_clipped"][k] == i["action_clipped"]
-    assert np.all(truncated)
+    # The task's end is a termination (every sub-env reaches it on the same step).
+    assert np.all(terminated) and not np.any(truncated)
+    assert set(info["termination_reason"]) == {"episode_end"}
     obs, rewards, terminated, truncated, _ = vec.step(np.zeros((count, 1)))
     np.testing.assert_array_equal(obs, starts)  # next-step autoreset
     np.testing.assert_array_equal(rewards, 0.0)
@@ -293,3 +295,33 @@ def test_reel_and_sensor_faults_through_the_shared_fault_api():
     # the same noise draws, the bias on top; the weaker reel lets the subsatellite climb
     assert obs[0] - clean_obs[0] == pytest.approx(0.01 + info["state"][2] - clean_info["state"][2])
     assert info["state"][2] > clean_info["state"][2]
+
+
+@pytest.mark.parametrize("env_id", [RIGID, FLEXIBLE])
+def test_losing_the_tether_early_costs_the_remaining_time(env_id):
+    """The same loss (paying out at zero tension until over-deployed) in an episode twice as
+    long: every step's reward is the same but the last, which charges the extra time at the
+    failing step's state-cost rate (the cheapest continuation from there), so ending the
+    episode early saves nothing over flying on in that state."""
+    slack = np.array([-1.0])
+    runs = []
+    for episode_time in (2.0 * np.pi, 4.0 * np.pi):
+        env = gym.make(env_id, episode_time=episode_time).unwrapped
+        _, rewards, infos = _run(env, seed=0, policy=lambda e, x: slack, max_steps=500)
+        assert infos[-1]["termination_reason"] == "overdeployed"
+        runs.append((env, rewards, infos[-1]))
+    (short_env, short, info), (_, long, _) = runs
+    np.testing.assert_array_equal(short[:-1], long[:-1])
+    state_cost = (
+        info["step_cost"]
+        - short_env.terminal_cost(info["state"])
+        - short_env.control_cost_rate(0.0) * short_env.control_dt
+    )
+    extra = 2.0 * np.pi * state_cost / short_env.control_dt
+    assert extra > 5.0  # out at 30 km the state cost is large
+    assert short[-1] - long[-1] == pytest.approx(extra, rel=1e-12)
+    # And the charge: penalty and the remaining time on top of the objective's share.
+    remaining = short_env.episode_time - info["time"]
+    rate = state_cost / short_env.control_dt
+    expected = info["step_cost"] + short_env.termination_penalty + remaining * rate
+    assert -short[-1] == pytest.approx(expected, rel=1e-12)

@@ -66,6 +66,7 @@ def test_the_hold_stops_at_a_termination_inside_it():
         _, _, terminated, truncated, plain_info = plain.step(slack)
         samples += 1
         assert not truncated
+    assert plain_info["termination_reason"] == "overdeployed"
     assert samples % 10 != 0  # the termination falls inside a hold of 10
     env = ActionRepeat(gym.make(RIGID, episode_time=1.0), 10)
     env.reset(seed=0)
@@ -91,7 +92,7 @@ def test_the_time_feature_counts_decisions_under_a_repeat():
         obs, _, terminated, truncated, _ = env.step(np.array([-0.25], np.float32))
         features.append(obs[-1])
         done = terminated or truncated
-    assert truncated
+    assert terminated and not truncated
     np.testing.assert_allclose(features, np.linspace(1.0, 0.0, env.max_steps + 1), atol=1e-6)
 
 

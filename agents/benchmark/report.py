@@ -83,7 +83,7 @@ def markdown_table(summary: dict) -> str:
         header += [
             "cost − rhc [95 % CI] (beats rhc)",
             "success",
-            "terminated / slack / neg. / clipped",
+            "lost / slack / neg. / clipped",
             *task_metrics.values(),
             "latency ms med / p95 / max",
             "deadline misses",
@@ -109,7 +109,7 @@ def markdown_table(summary: dict) -> str:
                 else f"{_fmt(r['cost_minus_rhc'])} [{_fmt(r['cost_minus_rhc_lo'])}, "
                 f"{_fmt(r['cost_minus_rhc_hi'])}] ({r['beats_rhc_rate']:.0%})",
                 f"{r['success_rate']:.0%}",
-                f"{r['terminations']} / {r['slack_steps']} / {r['negative_tension_requests']}"
+                f"{r['losses']} / {r['slack_steps']} / {r['negative_tension_requests']}"
                 f" / {r['clipped_actions']}",
                 *(_fmt(r[key]) for key in task_metrics),
                 f"{_fmt(r['latency_ms_median'])} / {_fmt(r['latency_ms_p95'])} / "

@@ -15,6 +15,7 @@ from agents.benchmark.spec import TIMING_FIELDS, EpisodeTask, PolicySpec, Scenar
 from agents.policy import PRETRAINED_DIR
 from agents.training import ALGORITHMS, EVAL_SEEDS
 from controllers.evaluation import TimedPolicy, latency_summary, policy_diagnostics, rollout
+from tether_env.envs.episode_end import ended_in_loss
 
 
 def filter_available() -> bool:
@@ -122,7 +123,8 @@ def run_episode(task: EpisodeTask) -> dict:
     dict
         ``"record"``: the flat metrics (identification, ``cost`` = -return, ``success``, the
         violation counts ``slack_steps``, ``negative_tension_requests``, ``clipped_actions``,
-        ``terminated`` and ``termination_reason``, the family's task metrics, the latency of
+        ``lost`` (the episode ended in a failure: :func:`~tether_env.envs.episode_end.
+        ended_in_loss`) and ``termination_reason``, the family's task metrics, the latency of
         ``predict`` per decision ``latency_ms_median`` / ``_p95`` / ``_max``,
         ``deadline_misses`` (latency > the control period in wall seconds), ``solver_failures``,
         ``fallbacks``, ``train_timesteps`` and ``train_wall_s`` (an RL run's training cost
@@ -151,7 +153,7 @@ def run_episode(task: EpisodeTask) -> dict:
         "seed": task.seed,
         "steps": len(episode.rewards),
         "cost": -episode.episode_return,
-        "terminated": bool(episode.terminated),
+        "lost": ended_in_loss(last),
         "termination_reason": last["termination_reason"],
         "slack_steps": int(sum(bool(i.get("slack", False)) for i in steps)),
         "negative_tension_requests": int(

@@ -74,7 +74,7 @@ def _policy_summary(results: list[dict], references: dict, rng) -> dict:
             "slack_steps": int(sum(r["slack_steps"] for r in records)),
             "negative_tension_requests": int(sum(r["negative_tension_requests"] for r in records)),
             "clipped_actions": int(sum(r["clipped_actions"] for r in records)),
-            "terminations": int(sum(r["terminated"] for r in records)),
+            "losses": int(sum(r["lost"] for r in records)),
         },
         "latency_ms": latency_summary(latency),
         "deadline_misses": int(sum(r["deadline_misses"] for r in records)),

@@ -51,8 +51,8 @@ class FlexibleTetherRetrievalEnv(TetherRetrievalEnv):
 
     ## Episode End
 
-    As for the rigid environment (``"reeled_in"``, ``"tumbling"``, ``"overdeployed"``,
-    ``"diverged"``, truncation at 4 pi).
+    As for the rigid environment: terminated at 4 pi (``"episode_end"``) or when the tether is
+    lost (``"reeled_in"``, ``"tumbling"``, ``"overdeployed"``, ``"diverged"``); never truncated.
 
     ## Arguments
 
@@ -69,8 +69,9 @@ class FlexibleTetherRetrievalEnv(TetherRetrievalEnv):
 
     ## Version History
 
-    * v0: initial version; ``episode_time`` (was ``episode_length``) and ``info["step_cost"]``
-      (was ``info["cost"]``) as in the rigid environment.
+    * v0: initial version; ``episode_time`` (was ``episode_length``), ``info["step_cost"]``
+      (was ``info["cost"]``), the end as a termination and the loss charges as in the rigid
+      environment.
     """
 
     def __init__(

@@ -9,6 +9,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from tether_env.envs.episode_end import EPISODE_END
 from tether_env.envs.validation import (
     matrix,
     numeric_array,
@@ -16,7 +17,13 @@ from tether_env.envs.validation import (
 )
 from tether_env.physics.tether_units import TetherParameters
 
-__all__ = ["DEFAULT_U_MAX", "MAX_EPISODE_STEPS", "TERMINATION_REASONS", "RetrievalTask"]
+__all__ = [
+    "DEFAULT_U_MAX",
+    "FAILURE_REASONS",
+    "MAX_EPISODE_STEPS",
+    "TERMINATION_REASONS",
+    "RetrievalTask",
+]
 
 MAX_EPISODE_STEPS = 10**9
 """Most steps an episode may have: beyond, ``control_dt`` is a mistake (e.g. a denormal)."""
@@ -25,8 +32,12 @@ DEFAULT_U_MAX = 8.0
 20 km is ~3.06 and the feedback-linearised baseline law peaks at 5.85 on the
 nominal retrieval, so 8 leaves margin."""
 
-TERMINATION_REASONS = (None, "diverged", "reeled_in", "tumbling", "overdeployed")
-"""``info["termination_reason"]`` values, indexed by :meth:`RetrievalTask.failure_codes`."""
+FAILURE_REASONS = ("diverged", "reeled_in", "tumbling", "overdeployed")
+"""``info["termination_reason"]`` of an episode in which the tether was lost."""
+TERMINATION_REASONS = (None, *FAILURE_REASONS, EPISODE_END)
+"""``info["termination_reason"]`` values, indexed by :meth:`RetrievalTask.failure_codes` (0
+while running, 1-4 the failures) and :data:`END_CODE`."""
+END_CODE = TERMINATION_REASONS.index(EPISODE_END)
 
 
 class RetrievalTask:
@@ -54,8 +65,10 @@ class RetrievalTask:
     max_libration : float
         Terminated (``"tumbling"``) when |theta| > max_libration [rad], default pi/2.
     termination_penalty : float
-        Extra cost charged at a termination (the terminal cost is charged too); a diverged
-        state is charged only this, since its cost is not finite.
+        Extra cost charged when the tether is lost, on top of the terminal cost and of the
+        state cost of the remaining time at the failing step's rate: the cheapest way of
+        flying on in the state it failed in (at u = u_d), so that losing the tether early never
+        saves cost. A diverged state is charged only the penalty (its cost is not finite).
     parameters : TetherParameters or None
         Physical data of the true plant (the paper's by default).
     """
@@ -162,6 +175,41 @@ class RetrievalTask:
             [1, 2, 3, 4],
             0,
         )
+
+    def ending_costs(self, codes, state_cost, control_cost, dt, x, time):
+        """The cost charged on a step, vectorised over plants.
+
+        ``codes``: :meth:`failure_codes`, or :data:`END_CODE` where the episode reached its
+        end; ``state_cost`` and ``control_cost`` the objective's running cost over the step,
+        ``dt`` the step's length, ``x`` the states after the step and ``time`` their time.
+        Returns (step_cost, cost): the objective's share of the step (with the terminal cost
+        where the episode ends; NaN for a diverged plant) and the cost charged (with the loss
+        penalty and the remaining time's state cost, see :class:`RetrievalTask`).
+        """
+        step_cost = state_cost + control_cost
+        with np.errstate(invalid="ignore"):
+            objective = np.where(codes != 0, step_cost + self.terminal_cost(x), step_cost)
+            remaining = np.maximum(self.episode_time - time, 0.0)
+            lost = objective + self.termination_penalty + remaining * state_cost / dt
+        cost = np.where((codes != 0) & (codes != END_CODE), lost, objective)
+        diverged = codes == 1
+        return (
+            np.where(diverged, np.nan, objective),
+            np.where(diverged, self.termination_penalty, cost),
+        )
+
+    def ending_cost(self, code: int, state_cost: float, control_cost: float, dt: float, x, time):
+        """:meth:`ending_costs` for one plant in plain floats (~10x faster than numpy)."""
+        if code == 1:
+            return math.nan, self.termination_penalty
+        step_cost = state_cost + control_cost
+        if code == 0:
+            return step_cost, step_cost
+        objective = step_cost + float(self.terminal_cost(x))
+        if code == END_CODE:
+            return objective, objective
+        remaining = max(self.episode_time - time, 0.0)
+        return objective, objective + self.termination_penalty + remaining * state_cost / dt
 
     def failure_code(self, theta: float, rate: float, lam: float, lam_rate: float) -> int:
         """:meth:`failure_codes` for one plant in plain floats (~10x faster than numpy)."""

@@ -9,7 +9,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from tether_env.envs.retrieval_task import TERMINATION_REASONS, RetrievalTask
+from tether_env.envs.retrieval_task import END_CODE, TERMINATION_REASONS, RetrievalTask
 from tether_env.envs.tether_base import STATE_BOUND, TetherRetrievalEnv
 from tether_env.envs.validation import (
     check_reset_options,
@@ -59,7 +59,9 @@ class RigidTetherRetrievalEnv(TetherRetrievalEnv):
     1/2 int [(x - x_f)' Q (x - x_f) + R (u - u_d)^2] dtau (Q = I, R = 1, u_d = 0.15), integrated
     by the same RK4 stages as the state, and at the last step also minus
     1/2 (x_N - x_f)' S_f (x_N - x_f) with S_f = diag(1, 1, 10, 1): the undiscounted return of a
-    complete episode is exactly -J. A termination costs ``termination_penalty`` (100) more.
+    complete episode is exactly -J. Losing the tether costs ``termination_penalty`` (100) more,
+plus the state cost of the remaining time at the failing step's rate (the cheapest way of flying
+on in the state it failed in), so that ending an episode early never saves cost.
 
     ## Starting State
 
@@ -68,11 +70,13 @@ class RigidTetherRetrievalEnv(TetherRetrievalEnv):
 
     ## Episode End
 
-    Terminated when the tether is lost: Lambda <= ``min_length`` (0.01; ``"reeled_in"``),
-    |theta| > ``max_libration`` (90 deg; ``"tumbling"``), Lambda >= ``max_length`` (1.5;
-    ``"overdeployed"``: more tether paid out than the reel holds) or a non-finite state
-    (``"diverged"``), with ``info["termination_reason"]``. Truncated at ``episode_time``
-    (4 pi, 1257 steps at the default sample; the last step is shortened to end exactly there).
+    Terminated at ``episode_time`` (4 pi, 1257 steps at the default sample; the last step is
+    shortened to end exactly there) with ``info["termination_reason"] == "episode_end"``: the
+    task's end, where its terminal cost is charged, is a terminal state and not a time limit
+    (:mod:`tether_env.envs.episode_end`). Terminated earlier when the tether is lost: Lambda <=
+    ``min_length`` (0.01; ``"reeled_in"``), |theta| > ``max_libration`` (90 deg;
+    ``"tumbling"``), Lambda >= ``max_length`` (1.5; ``"overdeployed"``: more tether paid out
+    than the reel holds) or a non-finite state (``"diverged"``). Never truncated.
 
     ## Arguments
 
@@ -90,14 +94,17 @@ class RigidTetherRetrievalEnv(TetherRetrievalEnv):
     ``commanded_tension``, ``tension_N``, ``termination_reason`` (None while it runs),
     ``action_clipped``, ``negative_tension_requested``, ``slack`` (zero tension), ``step_cost``
     (the objective's share of this step: running cost, plus the terminal cost on the last step;
-    the reward is −step_cost, minus ``termination_penalty`` on a termination), and with faults
+    the reward is −step_cost, minus the loss charges when the tether is lost), and with faults
     ``faults`` and ``sensor_valid``.
 
     ## Version History
 
     * v0: initial version; ``episode_time`` (was ``episode_length``) and ``info["step_cost"]``
       (was ``info["cost"]``, which included the termination penalty) name what both plant
-      families share.
+      families share. The end at ``episode_time`` is a termination (``"episode_end"``; it was
+      a truncation, so learners bootstrapped past the terminal cost), and losing the tether
+      also charges the remaining time's state cost (it was cheaper than flying on badly:
+      paying out at zero tension cost 113, holding the tension 61, tumbling up to 165).
     """
 
     def __init__(self, render_mode: str | None = None, substeps: int = 1, **kwargs: Any):
@@ -235,14 +242,12 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
             self._time += dt
             self._steps += 1
             codes = self.failure_codes(*x_next)
-            terminated = codes != 0
-            truncated = ~terminated & (self._steps >= self.n_steps)
-            step_cost = state_cost + self.control_cost_rate(u) * dt
-            ended = terminated | truncated
-            step_cost = np.where(ended, step_cost + self.terminal_cost(self._x), step_cost)
-            cost = np.where(terminated, step_cost + self.termination_penalty, step_cost)
-            cost = np.where(codes == 1, self.termination_penalty, cost)
-            step_cost = np.where(codes == 1, np.nan, step_cost)
+            codes = np.where((codes == 0) & (self._steps >= self.n_steps), END_CODE, codes)
+            terminated = codes != 0  # the task's end included: see the single environment
+            truncated = np.zeros(self.num_envs, dtype=bool)
+            step_cost, cost = self.ending_costs(
+                codes, state_cost, self.control_cost_rate(u) * dt, dt, self._x, self._time
+            )
         reasons = np.array([TERMINATION_REASONS[c] for c in codes], dtype=object)
         if self._prev_done.any():
             self._draw_start(self._prev_done)

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from tether_env.envs.retrieval_task import TERMINATION_REASONS, RetrievalTask
+from tether_env.envs.retrieval_task import END_CODE, TERMINATION_REASONS, RetrievalTask
 from tether_env.envs.tether_render import TetherRenderer
 from tether_env.envs.validation import (
     ResetNeeded,
@@ -231,16 +231,15 @@ class TetherRetrievalEnv(RetrievalTask, gym.Env):
         self._step_count += 1
         theta, rate, lam, lam_rate = self._state
         code = self.failure_code(theta, rate, lam, lam_rate)
-        terminated = code != 0
-        truncated = not terminated and self._step_count >= self.n_steps
-        self._episode_over = terminated or truncated
-        if code == 1:
-            step_cost, cost = math.nan, self.termination_penalty
-        else:
-            step_cost = state_cost + self.control_cost_rate(u) * dt
-            if terminated or truncated:
-                step_cost += float(self.terminal_cost(self._state))
-            cost = step_cost + self.termination_penalty if terminated else step_cost
+        if code == 0 and self._step_count >= self.n_steps:
+            code = END_CODE
+        # The end of the task is a terminal state (its terminal cost is charged here), not a
+        # time limit: nothing is left to bootstrap from.
+        terminated, truncated = code != 0, False
+        self._episode_over = terminated
+        step_cost, cost = self.ending_cost(
+            code, state_cost, self.control_cost_rate(u) * dt, dt, self._state, self._time
+        )
         self._record()
         if self.render_mode == "human":
             self.render()

@@ -9,10 +9,11 @@ import numpy as np
 from agents.benchmark.registry import EnvFamily, register_env_family
 from controllers.evaluation import Episode
 from controllers.tether import FeedbackLinearisedRetrieval, tether_rhc
+from tether_env.envs.episode_end import ended_in_loss
 from tether_env.scenarios import FLEXIBLE_ID, RIGID_ID, scenarios
 
 SUCCESS_TOLERANCE = 0.01
-"""Success on the tether: the episode runs to its end (not terminated) and the final Lambda is
+"""Success on the tether: the episode runs to its end (the tether not lost) and the final Lambda is
 within this of Lambda_f (0.01, i.e. 200 m at L = 20 km, around the 1 km target)."""
 RETRIEVED_LENGTH = 0.1
 """Retrieval time: first time Lambda < 0.1 (2 km), in orbits."""
@@ -26,7 +27,7 @@ def _tether_metrics(env, episode: Episode) -> dict:
     length_error = abs(float(states[-1, 2]) - lam_final)
     below = np.flatnonzero(states[:, 2] < RETRIEVED_LENGTH)
     return {
-        "success": bool(episode.truncated and length_error <= SUCCESS_TOLERANCE),
+        "success": not ended_in_loss(episode.infos[-1]) and length_error <= SUCCESS_TOLERANCE,
         "final_length_error": length_error,
         "final_length_error_m": length_error * task.parameters.length,
         "retrieval_time_orbits": (

@@ -15,7 +15,9 @@ so the mismatch is the models', not the integrators'. What differs from our plan
 and stays in the truth: a rotating WGS84 Earth (at latitude 0, the apparent gravity at 20,000 ft
 is 32.03 ft/s² against our constant 32.17), fuel burn, FGTurbine's spool dynamics, actuators that
 are pure rate limits (ours add a 0.05 s lag), the FCS's small yaw damper, |δe| of the symmetric
-stabilator, and the physical-sign CLq of our model (JSBSim's file has the opposite sign).
+stabilator, and the physical-sign CLq of our model (JSBSim's file has the opposite sign). A
+prior model with JSBSim's Earth and CLq sign is ``F15Plant(F15Params.jsbsim_faithful())``
+(:class:`~tether_env.physics.f15.F15Params`; docs/f15.md measures what each term changes).
 
 State mapping (JSBSim works in ft, ft/s and rad like our plant; its body axes are ours: x
 forward, y right, z down; the conventions are checked against our trim in the tests):

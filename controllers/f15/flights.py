@@ -1,9 +1,10 @@
 """Estimation flights of the F-15 and the figures of merit of the filters run on them.
 
 :class:`ExcitationSAS` is the control law flown during estimation: a stability augmentation on
-the measured rates and attitude with small stabilator and aileron doublets, which make the
-multiplicative gains ``k`` observable. :func:`fly` records one flight, :func:`run_filter` runs a
-filter on it and :func:`summarise_runs` computes the benchmark figures.
+the measured rates and attitude with stabilator and aileron doublets (and optionally pull-ups,
+:class:`Manoeuvre`), which make the multiplicative gains ``k`` observable. :func:`fly` records
+one flight, :func:`run_filter` runs a filter on it and :func:`summarise_runs` computes the
+benchmark figures.
 """
 
 import time
@@ -28,6 +29,7 @@ __all__ = [
     "ExcitationSAS",
     "FilterRun",
     "FlightRecord",
+    "Manoeuvre",
     "fly",
     "run_filter",
     "summarise_runs",
@@ -56,14 +58,43 @@ PARAMETER_UNITS = {
 }
 
 
+@dataclass(frozen=True)
+class Manoeuvre:
+    """The excitation :class:`ExcitationSAS` flies in every 4 s period (degrees).
+
+    A stabilator doublet of ±``stabilator_doublet_deg`` from 0.5 s into the period (0.5 s each
+    side) and an aileron doublet of ±``aileron_doublet_deg`` from 2.5 s. With ``pull_up_deg``
+    > 0 the pitch reference also steps up by that much from 0.5 s to 2.0 s (a pull-up: the
+    attitude loop pulls the nose up, α and the load factor rise, then it pushes back) and the
+    bank reference by ``pull_bank_deg`` over the same 1.5 s (banked, the pull turns the flight
+    path: a rolling pull-out when the bank is released). The default is the benchmark's
+    excitation: small doublets, no pull-up.
+    """
+
+    stabilator_doublet_deg: float = 1.0
+    aileron_doublet_deg: float = 2.0
+    pull_up_deg: float = 0.0
+    pull_bank_deg: float = 0.0
+
+
+def _doublet(phase: float, start: float, amplitude: float) -> float:
+    if start <= phase < start + 0.5:
+        return amplitude
+    if start + 0.5 <= phase < start + 1.0:
+        return -amplitude
+    return 0.0
+
+
 class ExcitationSAS:
     """Stability augmentation with doublets, flown while the filters estimate (SB3 ``predict``).
 
     On the measured signals only: stabilator = trim + 0.5 q + 1.0 (θ − θ_ref), with θ_ref the
-    trim pitch plus 0.002 rad per ft of altitude error (clipped to ±3°); aileron = −0.3 p −
-    0.5 φ; rudder = 0.5 r; throttle = trim − 0.005 per ft/s of airspeed error (gains in rad per
-    rad, rad/s and ft). Excitation, every 4 s: a stabilator doublet ±1° (0.5 s each side) from
-    0.5 s into the period and an aileron doublet ±2° from 2.5 s. The same schedule in every seed.
+    trim pitch plus 0.002 rad per ft of altitude error (clipped to ±3°) plus the manoeuvre's
+    pull-up; aileron = −0.3 p − 0.5 (φ − φ_ref), φ_ref the manoeuvre's bank; rudder = 0.5 r;
+    throttle = trim − 0.005 per ft/s of airspeed error (gains in rad per rad, rad/s and ft).
+    Excitation: :class:`Manoeuvre` (by default, every 4 s, a stabilator doublet ±1° (0.5 s each
+    side) from 0.5 s into the period and an aileron doublet ±2° from 2.5 s). The same schedule
+    in every seed.
 
     Parameters
     ----------
@@ -73,10 +104,20 @@ class ExcitationSAS:
         Suite of the observations (it needs airspeed, body_rates, attitude, altitude).
     dt : float
         Control period (the clock advances by it per call).
+    manoeuvre : Manoeuvre
+        The excitation flown.
     """
 
-    def __init__(self, plant: F15Plant, trim, sensors: Sequence, dt: float = 0.02):
+    def __init__(
+        self,
+        plant: F15Plant,
+        trim,
+        sensors: Sequence,
+        dt: float = 0.02,
+        manoeuvre: Manoeuvre = Manoeuvre(),
+    ):
         self.plant, self.trim, self.dt = plant, trim, float(dt)
+        self.manoeuvre = manoeuvre
         self._slices = sensor_layout(sensors)
         _, self._pitch_trim, _ = (
             float(a[0]) for a in euler_from_quaternion_analytic(trim.x[None, 6:10])
@@ -85,16 +126,17 @@ class ExcitationSAS:
 
     def doublets(self, t: float) -> tuple[float, float]:
         """Stabilator and aileron excitation (rad) at time t."""
-        phase = t % 4.0
+        phase, m = t % 4.0, self.manoeuvre
+        return (
+            _doublet(phase, 0.5, m.stabilator_doublet_deg * _DEG),
+            _doublet(phase, 2.5, m.aileron_doublet_deg * _DEG),
+        )
 
-        def doublet(start, amplitude):
-            if start <= phase < start + 0.5:
-                return amplitude
-            if start + 0.5 <= phase < start + 1.0:
-                return -amplitude
-            return 0.0
-
-        return doublet(0.5, 1.0 * _DEG), doublet(2.5, 2.0 * _DEG)
+    def pull(self, t: float) -> tuple[float, float]:
+        """Pitch and bank reference offsets (rad) of the pull-up at time t."""
+        if 0.5 <= t % 4.0 < 2.0:
+            return self.manoeuvre.pull_up_deg * _DEG, self.manoeuvre.pull_bank_deg * _DEG
+        return 0.0, 0.0
 
     def command(self, observation, t: float) -> np.ndarray:
         """Physical control (5,) from one observation."""
@@ -103,10 +145,13 @@ class ExcitationSAS:
         roll, pitch, _ = observation[s["attitude"]]
         altitude_error = observation[s["altitude"]][0] - trim.x[2]
         speed_error = observation[s["airspeed"]][0] - np.linalg.norm(trim.x[3:6])
-        pitch_ref = self._pitch_trim + np.clip(-0.002 * altitude_error, -3 * _DEG, 3 * _DEG)
+        pitch_pull, bank_pull = self.pull(t)
+        pitch_ref = (
+            self._pitch_trim + np.clip(-0.002 * altitude_error, -3 * _DEG, 3 * _DEG) + pitch_pull
+        )
         stab_doublet, aileron_doublet = self.doublets(t)
         stabilator = trim.stabilator + 0.5 * q + 1.0 * (pitch - pitch_ref) + stab_doublet
-        aileron = -0.3 * p - 0.5 * roll + aileron_doublet
+        aileron = -0.3 * p - 0.5 * (roll - bank_pull) + aileron_doublet
         throttle = np.clip(trim.throttle - 0.005 * speed_error, 0.0, 1.0)
         return np.array([stabilator, stabilator, aileron, 0.5 * r, throttle])
 

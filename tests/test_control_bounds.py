@@ -199,10 +199,20 @@ def test_bounds_that_never_bind_give_the_unbounded_answer():
         assert free.success and bounded.success
         assert free.u.min() > bounds[0] and free.u.max() < bounds[1]
         assert not bounded.active.any()
-        np.testing.assert_allclose(bounded.x, free.x, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(bounded.u, free.u, rtol=0, atol=1e-10)
-        assert abs(bounded.cost - free.cost) < 1e-10 * free.cost
+        # The unbounded phase's solution is inside the box, so it is the answer as it is.
+        np.testing.assert_array_equal(bounded.x, free.x)
+        np.testing.assert_array_equal(bounded.u, free.u)
+        assert bounded.cost == free.cost and bounded.iterations == free.iterations
         assert free.active is None
+        # A warm start from that plan (as the receding-horizon policy makes) tries the
+        # unbounded iteration first too, and keeps its solution: the same as without bounds.
+        moved = x0 + 1e-3
+        warm_free = solve_ocp(problem, moved, degree=40, guess=free)
+        warm_bounded = solve_ocp(
+            problem.with_control_bounds(bounds), moved, degree=40, guess=bounded
+        )
+        np.testing.assert_array_equal(warm_bounded.u, warm_free.u)
+        assert not warm_bounded.active.any()
 
 
 def test_without_continuation_the_semismooth_iteration_finds_the_same_optimum():

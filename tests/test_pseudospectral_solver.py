@@ -326,8 +326,10 @@ def test_casadi_lgl_peer_reproduces_the_papers_npsol_column():
 
 
 def test_divergence_is_reported():
-    # Two orbits of open-loop-unstable retrieval from a constant guess: Newton's steps blow up.
+    # Two orbits of open-loop-unstable retrieval from a constant guess: plain Newton's steps blow
+    # up (the line search stops them instead: tests/test_globalisation.py).
     from controllers.tether import retrieval_problem
 
-    result = solve_ocp(retrieval_problem(horizon=4 * np.pi), [0, 0, 1, 0], degree=60)
+    problem = retrieval_problem(horizon=4 * np.pi)
+    result = solve_ocp(problem, [0, 0, 1, 0], degree=60, globalisation="none")
     assert not result.success and result.status == 3 and "diverging" in result.message

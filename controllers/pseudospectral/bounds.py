@@ -12,6 +12,8 @@ __all__ = ["MAX_ACTIVE_SET_RETURNS", "ActiveSets", "continuation_stages"]
 # the one of the previous iteration) after which the iteration stops as cycling (status 7).
 MAX_ACTIVE_SET_RETURNS = 8
 
+# The continuation's stages: the bounds widened by these fractions of the amount by which the
+# unbounded solution exceeds them, then the bounds themselves.
 _CONTINUATION = (0.5, 0.25)
 
 

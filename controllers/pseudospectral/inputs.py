@@ -52,7 +52,11 @@ def check_options(options):
     """TypeError / ValueError naming the first invalid solver option."""
     integer_at_least("degree", options["degree"], 2)
     jgl_nodes(options["degree"], options["alpha"], options["beta"])  # validates alpha, beta
-    for name, choices in (("method", ("newton", "ql")), ("terminal_costate", ("exact", "paper"))):
+    for name, choices in (
+        ("method", ("newton", "ql")),
+        ("terminal_costate", ("exact", "paper")),
+        ("globalisation", ("line_search", "none")),
+    ):
         if not (isinstance(options[name], str) and options[name] in choices):
             raise ValueError(f"{name} must be one of {choices}, got {options[name]!r}")
     for name in ("tol", "max_tail_ratio"):

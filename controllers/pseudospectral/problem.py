@@ -1,8 +1,9 @@
 """The optimal control problem of Williams' eq. (1)-(2), with validated data.
 
-J = 1/2 (M_f x(t+T) - psi)^T S_f (M_f x(t+T) - psi)
-  + 1/2 int_t^{t+T} [x - x_d; u - u_d]^T [[Q, N], [N^T, R]] [x - x_d; u - u_d] dtau
-subject to  x' = f(x, u, tau),  x(t) = x0  (and optionally low <= u <= high).
+J = 1/2 (M_f x(t+T) - psi)^T S_f (M_f x(t+T) - psi) + phi(x(t+T))
+  + int_t^{t+T} 1/2 [x - x_d; u - u_d]^T [[Q, N], [N^T, R]] [x - x_d; u - u_d] + L(x, u, tau) dtau
+subject to  x' = f(x, u, tau),  x(t) = x0  (and optionally low <= u <= high); the general
+terms L and phi are optional (zero by default).
 """
 
 import copy
@@ -146,7 +147,8 @@ def _control_bounds(value, m: int):
 
 
 class OptimalControlProblem:
-    """A nonlinear optimal control problem with quadratic cost over a finite horizon.
+    """A nonlinear optimal control problem over a finite horizon: a quadratic cost, optionally
+    plus general running and terminal costs.
 
     Parameters
     ----------
@@ -159,7 +161,8 @@ class OptimalControlProblem:
     Q : array_like (n, n)
         Symmetric positive semidefinite state weight (a scalar means that times identity).
     R : array_like (m, m)
-        Symmetric positive definite control weight.
+        Symmetric positive definite control weight (positive semidefinite with a
+        ``running_cost``, whose own curvature in u may make the control Hessian definite).
     cross_weight : array_like (n, m), optional
         N, the state-control cross weight (default zero). The running-cost matrix
         [[Q, N], [N^T, R]] must be positive semidefinite.
@@ -183,6 +186,20 @@ class OptimalControlProblem:
         Box bounds low <= u <= high, each a scalar or an array (m,), with -inf / inf for an
         unbounded side (default None: no bounds). :func:`solve_ocp` respects them exactly at every
         collocation node by the minimum principle (the docs' "Control bounds").
+    running_cost : callable, optional
+        ``running_cost(x, u, t) -> (K,)``, L batched like the dynamics, added to the quadratic
+        running cost.
+    terminal_cost : callable, optional
+        ``terminal_cost(x) -> (K,)``, phi batched over rows of x (K, n) (the solver calls it
+        with the final state as one row), added to the quadratic terminal cost.
+    running_cost_derivatives : callable, optional
+        ``(x, u, t) -> (L_x (K, n), L_u (K, m), L_xx (K, n, n), L_xu (K, n, m), L_uu (K, m, m))``.
+        When omitted: complex-step gradients where ``running_cost`` accepts complex input,
+        central differences otherwise, and second derivatives by central differences of that
+        gradient.
+    terminal_cost_derivatives : callable, optional
+        ``(x) -> (phi_x (K, n), phi_xx (K, n, n))`` for rows x (K, n); numerical when omitted,
+        as for the running cost.
 
     Errors and fallbacks
     --------------------
@@ -215,6 +232,10 @@ class OptimalControlProblem:
         jacobians: Callable | None = None,
         lagrangian_hessian: Callable | None = None,
         control_bounds=None,
+        running_cost: Callable | None = None,
+        terminal_cost: Callable | None = None,
+        running_cost_derivatives: Callable | None = None,
+        terminal_cost_derivatives: Callable | None = None,
     ):
         if not callable(dynamics):
             raise TypeError(f"dynamics must be callable, got {type(dynamics).__name__}")
@@ -228,10 +249,20 @@ class OptimalControlProblem:
             raise ValueError(f"horizon must be a finite number > 0, got {horizon!r}")
         self.dynamics = dynamics
         self.n_states, self.n_controls, self.horizon = n, m, horizon
+        # costs.py checks its callables' outputs with this module's checked_output.
+        from controllers.pseudospectral.costs import GeneralCost
+
+        general = GeneralCost(
+            n, m, running_cost, terminal_cost, running_cost_derivatives, terminal_cost_derivatives
+        )
+        # None keeps the quadratic problem's solve exactly as it is without general terms.
+        self.general_cost = (
+            general if running_cost is not None or terminal_cost is not None else None
+        )
         self.Q = _finite_matrix("Q", Q, (n, n))
         _symmetric_psd("Q", self.Q)
         self.R = _finite_matrix("R", R, (m, m))
-        _symmetric_psd("R", self.R, definite=True)
+        _symmetric_psd("R", self.R, definite=running_cost is None)
         self.cross_weight = (
             np.zeros((n, m))
             if cross_weight is None

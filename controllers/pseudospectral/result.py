@@ -19,6 +19,10 @@ STATUS_MESSAGES = {
     5: "singular linear system",
     6: "control Hessian of the Hamiltonian not positive definite (Newton step undefined)",
     7: "active set cycling: the set of controls at their bounds kept returning to earlier sets",
+    8: "line search failed: no step length down to the minimum made Newton's next step "
+    "sufficiently shorter",
+    9: "converged to a stationary point where the control Hessian of the Hamiltonian is not "
+    "positive definite (Legendre-Clebsch condition violated: not a minimum)",
 }
 
 
@@ -38,6 +42,14 @@ class OCPResult:
         Linear systems solved.
     step_norms : ndarray
         L2 norm of the change of the nodal states at each iteration.
+    step_lengths : ndarray
+        The line search's step length at each iteration (1 for a full Newton step).
+    regularised_nodes : int
+        How many times (nodes times iterations) an indefinite control Hessian was shifted to a
+        positive definite one (``globalisation="line_search"``).
+    damped_iterations : int
+        Iterations whose control step was damped (Levenberg-Marquardt) after the line search
+        had to shorten a step.
     success : bool
     status : int
         Key of :data:`STATUS_MESSAGES`.
@@ -65,6 +77,9 @@ class OCPResult:
     nodes: np.ndarray = field(repr=False)
     linear_solver: ReusedLUSolver = field(repr=False)
     _barycentric: np.ndarray = field(repr=False)
+    step_lengths: np.ndarray = field(default_factory=lambda: np.ones(0))
+    regularised_nodes: int = 0
+    damped_iterations: int = 0
     tail_ratio: float | None = None
     active: np.ndarray | None = None
     control_bounds: tuple | None = field(default=None, repr=False)

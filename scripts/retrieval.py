@@ -9,8 +9,9 @@ statistics (latency median / p95 / max, iterations, failures, fallbacks).
 
 The controller plans within the reel's tensions 0 <= u <= u_max; each plant is also flown with
 the paper's unbounded plan (``--no-paper-variant`` skips it), and the largest difference of the
-two tension histories is printed: on this retrieval the bounds never bind, so both reproduce
-Fig. 2 as published (J equal to a few parts in a million). ``--compare`` adds a sweep of
+two tension histories is printed: on this retrieval the applied tension never reaches the
+bounds (only some plans do, late in their horizon), so both reproduce Fig. 2 as published (J
+equal to a few parts in a million). ``--compare`` adds a sweep of
 method (Newton, QL) and Jacobi alpha = beta (-0.5, 0, 0.94).
 """
 

@@ -243,11 +243,11 @@ def test_stepping_after_the_end_raises_instead_of_charging_the_penalty_again(env
     env.step(np.array([0.0]))  # a new episode steps again
 
 
-def test_stepping_after_truncation_raises():
+def test_stepping_after_the_episode_end_raises():
     env = RigidTetherRetrievalEnv(episode_time=0.02)
     env.reset(seed=0)
-    truncations = [env.step(np.array([0.0]))[3] for _ in range(2)]
-    assert truncations == [False, True]
+    terminations = [env.step(np.array([0.0]))[2] for _ in range(2)]
+    assert terminations == [False, True]
     with pytest.raises(ResetNeeded):
         env.step(np.array([0.0]))
 

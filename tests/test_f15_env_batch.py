@@ -7,6 +7,7 @@ import pytest
 
 from tether_env.envs.f15_fault import F15FaultEnv
 from tether_env.envs.f15_fault_vector import F15FaultVectorEnv, _stack_infos
+from tether_env.envs.validation import ResetNeeded
 from tether_env.physics.f15 import F15Plant
 
 pytest.importorskip("jsbsim")  # the aircraft data ships with the jsbsim package
@@ -111,3 +112,39 @@ def test_registered_vector_entry_point_is_the_batched_env():
     )
     assert isinstance(vec.unwrapped, F15FaultVectorEnv)
     vec.close()
+
+
+def test_a_partial_reset_restarts_only_the_masked_aircraft():
+    """Gymnasium's partial reset: the masked sub-environments start the episode a full reset
+    with the same seed would start, and the others fly on as if nothing had happened."""
+    n, kwargs = 3, {"episode_time": 0.2}
+    vec = F15FaultVectorEnv(n, **kwargs)
+    reference = F15FaultVectorEnv(n, **kwargs)
+    first, _ = vec.reset(seed=5)
+    reference.reset(seed=5)
+    actions = np.zeros((n, 4))
+    for _ in range(3):
+        vec.step(actions)
+        after, *_ = reference.step(actions)
+    mask = np.array([False, True, False])
+    observations, infos = vec.reset(seed=5, options={"reset_mask": mask})
+    np.testing.assert_array_equal(observations[1], first[1])
+    np.testing.assert_array_equal(observations[[0, 2]], after[[0, 2]])
+    assert infos["_time"].tolist() == [False, True, False] and infos["time"][1] == 0.0
+    # Rows 0 and 2 go on exactly as in the reference; row 1 replays its first steps.
+    replay = F15FaultVectorEnv(n, **kwargs)
+    replay.reset(seed=5)
+    for _ in range(4):
+        got, rewards, terminated, truncated, _ = vec.step(actions)
+        expected, expected_rewards, *_ = reference.step(actions)
+        np.testing.assert_array_equal(got[[0, 2]], expected[[0, 2]])
+        np.testing.assert_array_equal(rewards[[0, 2]], expected_rewards[[0, 2]])
+        fresh, fresh_rewards, *_ = replay.step(actions)
+        np.testing.assert_array_equal(got[1], fresh[1])
+        assert rewards[1] == fresh_rewards[1]
+    with pytest.raises(ValueError, match="reset_mask"):
+        vec.reset(options={"reset_mask": np.zeros(n, dtype=bool)})
+    with pytest.raises(TypeError, match="reset_mask"):
+        vec.reset(options={"reset_mask": [True, False, False]})
+    with pytest.raises(ResetNeeded, match="partial reset"):
+        F15FaultVectorEnv(n, **kwargs).reset(options={"reset_mask": mask})

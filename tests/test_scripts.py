@@ -33,7 +33,7 @@ def test_retrieval_json_run(capsys):
     out = json.loads(run_script("retrieval.py", ["--json", "--plants", "rigid"], capsys))
     run, paper = out["runs"]
     assert run["tension_bounds"] and not paper["tension_bounds"]
-    # The bounds never bind on this retrieval: the two variants fly the same one.
+    # The applied tension never reaches the bounds here: the two variants fly the same one.
     assert paper["cost"] == pytest.approx(run["cost"], rel=1e-4)
     assert 0.0 <= paper["max_tension_difference"] < 0.01
     expected = {

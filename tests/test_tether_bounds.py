@@ -39,9 +39,10 @@ def test_a_binding_bound_is_met_exactly_where_the_paper_plan_exceeds_it():
 
 @pytest.mark.parametrize("u_max", [8.0, 4.0])
 def test_both_variants_fly_the_same_retrieval_when_the_plan_fits_the_reel(u_max):
-    """At the paper's reel (8) the plans never reach the bound; at 4 they do for a while in the
-    first orbit, and clipping the unbounded plan is then about as good as planning within the
-    bound. Measured: J equal to 2e-6 relative at 8, 1e-7 at 4; the tolerance is 50x that."""
+    """At the paper's reel (8) only some plans reach a bound (zero tension, late in their
+    horizon: 93 of 1,257); at 4 the first plans also pull at the bound, and clipping the
+    unbounded plan is then about as good as planning within the bound. Measured: J equal to
+    2e-6 relative at 8, 1e-7 at 4; the tolerance is 50x that."""
     env = gym.make(RIGID, u_max=u_max)
     costs = []
     for bounds in (True, False):

@@ -14,9 +14,9 @@ def tether_rhc(
 
     ``tension_bounds`` (default True) plans within the reel's tensions 0 <= u <= u_max (see
     :func:`~controllers.tether.problems.task_problem`); False is the paper's unbounded plan,
-    which the environment clips. On the paper's retrieval the bounds never bind: both variants
-    fly the same retrieval (J equal to a few parts in a million; the solves stop at different
-    iterates inside the tolerance).
+    which the environment clips. On the paper's retrieval the applied tension stays inside the
+    bounds, but about 7 % of the unbounded plans ask for negative tension late in their horizon;
+    the bounded plans differ there, and J by a few parts in a million.
 
     ``options`` go to :class:`~controllers.rhc.RecedingHorizonPolicy` (solver options such as
     ``degree``, ``method``, ``alpha``...)."""

@@ -20,7 +20,7 @@ from tether_env.envs.f15_fault import (  # the step functions both environments 
     _to_command,
 )
 from tether_env.envs.f15_fault_kernels import REASONS
-from tether_env.envs.validation import ResetNeeded, positive_integer
+from tether_env.envs.validation import ResetNeeded, positive_integer, reset_mask
 from tether_env.physics.f15 import PARAMETER_NAMES, STATE_NAMES, SURFACE_NAMES
 from tether_env.sensors import SensorBank
 
@@ -97,6 +97,23 @@ def _put_rows(leaves: dict, rows, infos) -> None:
                 value[row] = info[key]
 
 
+def _spread(batched: dict, rows, size: int) -> dict:
+    """Infos batched over the environments ``rows`` (with their ``_key`` masks) as infos of
+    ``size`` environments: the others' entries empty and masked out, as Gymnasium's vector
+    environments report a partial reset."""
+    out = {}
+    for key, value in batched.items():
+        if isinstance(value, dict):
+            out[key] = _spread(value, rows, size)
+        elif key.startswith("_") and key[1:] in batched:
+            out[key] = np.zeros(size, dtype=bool)
+            out[key][rows] = True
+        else:
+            out[key] = np.zeros((size,) + value.shape[1:], dtype=value.dtype)
+            out[key][rows] = value
+    return out
+
+
 def _expanded(leaves: dict, rows, size: int) -> dict:
     """Batched ``leaves`` of the environments ``rows`` spread over ``size`` rows (the others
     left to :func:`_put_rows`)."""
@@ -117,8 +134,11 @@ class F15FaultVectorEnv(VectorEnv):
     (faults and sensors stay per environment; the RK4 integration, the sensors, the reward and
     the infos are computed for all rows at once). Autoreset follows Gymnasium's default
     next-step mode: the step after an episode ends resets that environment and returns its
-    first observation with zero reward. Errors as :class:`F15FaultEnv`; ``step`` before
-    ``reset`` raises :class:`ResetNeeded`.
+    first observation with zero reward. ``reset(options={"reset_mask": mask})`` restarts only
+    the sub-environments where the bool array ``mask`` is True (Gymnasium's partial reset,
+    seeded ``seed + i`` as a full reset would seed them), cancelling their pending autoreset;
+    the others keep their episodes and report their last observation, their infos masked out.
+    Errors as :class:`F15FaultEnv`; ``step`` before ``reset`` raises :class:`ResetNeeded`.
 
     The batch owns the plant states and fault parameters as (num_envs, 19) and (num_envs, 10)
     arrays: each sub-environment's ``x`` is a view of its row, its ``t`` and ``steps`` are
@@ -166,23 +186,35 @@ class F15FaultVectorEnv(VectorEnv):
         self._mask_count = None
 
     def reset(self, *, seed=None, options=None):
+        options = dict(options) if isinstance(options, dict) else options
+        mask = reset_mask(
+            options.pop("reset_mask", None) if isinstance(options, dict) else None, self.num_envs
+        )
+        if not (mask.all() or self._ready):
+            raise ResetNeeded("reset every sub-environment (no reset_mask) before a partial reset")
         if seed is None or isinstance(seed, int | np.integer):
             seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
         else:
             seeds = list(seed)
+        rows = np.flatnonzero(mask)
         observations, infos = [], []
         try:
-            for i, s in enumerate(seeds):
-                obs, info = self.envs[i].reset(seed=s, options=options)
+            for i in rows.tolist():
+                obs, info = self.envs[i].reset(seed=seeds[i], options=options)
                 self._adopt(i)
                 observations.append(obs)
                 infos.append(info)
         finally:  # a failed reset leaves the rows reset so far adopted, the others as they were
             self._ready = bool(self._has_state.all())
-        self._needs_reset[:] = False
+        self._needs_reset[mask] = False
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
-        return np.stack(observations), _stack_infos(infos)
+        if len(rows) == self.num_envs:
+            self._observations = np.stack(observations)
+            return self._observations, _stack_infos(infos)
+        self._observations = self._observations.copy()  # the caller may hold the last ones
+        self._observations[rows] = observations
+        return self._observations, _spread(_stack_infos(infos), rows, self.num_envs)
 
     def step(self, actions):
         if not self._ready:
@@ -197,6 +229,7 @@ class F15FaultVectorEnv(VectorEnv):
                 self._mask_count = _mask_count(leaves)
             infos = _with_masks(leaves, self.num_envs, self._mask_count)
             self._needs_reset = terminated | truncated
+            self._observations = observations
             return observations, rewards, terminated, truncated, infos
         live = ~self._needs_reset
         rows = np.flatnonzero(live)
@@ -226,6 +259,7 @@ class F15FaultVectorEnv(VectorEnv):
             _put_rows(leaves, resets, reset_infos)
             infos = _with_masks(leaves, self.num_envs)
         self._needs_reset = terminated | truncated
+        self._observations = observations
         return observations, rewards, terminated, truncated, infos
 
     # ------------------------------------------------------------------ the batch's own state

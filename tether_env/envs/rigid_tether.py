@@ -14,6 +14,7 @@ from tether_env.envs.tether_base import STATE_BOUND, TetherRetrievalEnv
 from tether_env.envs.validation import (
     check_reset_options,
     positive_integer,
+    reset_mask,
     state_std,
     state_vector,
 )
@@ -25,86 +26,86 @@ __all__ = ["RigidTetherRetrievalEnv", "RigidTetherRetrievalVectorEnv"]
 class RigidTetherRetrievalEnv(TetherRetrievalEnv):
     """Retrieve a subsatellite on a rigid, massless tether by tension control.
 
-    ## Description
+        ## Description
 
-    A platform on a circular 400 km orbit reels in a 500 kg subsatellite on a tether. The tether
-    is a massless inextensible rod of variable length in the orbital plane (Williams 2005,
-    eq. 28, nondimensional: time tau = omega t, length Lambda = l / L with L = 20 km, tension
-    u = T / (m omega^2 L), 12.80 N per unit):
+        A platform on a circular 400 km orbit reels in a 500 kg subsatellite on a tether. The tether
+        is a massless inextensible rod of variable length in the orbital plane (Williams 2005,
+        eq. 28, nondimensional: time tau = omega t, length Lambda = l / L with L = 20 km, tension
+        u = T / (m omega^2 L), 12.80 N per unit):
 
-        theta''  = -2 (theta' + 1) Lambda' / Lambda - 3 sin(theta) cos(theta)
-        Lambda'' = Lambda [(theta' + 1)^2 + 3 cos^2(theta) - 1] - u
+            theta''  = -2 (theta' + 1) Lambda' / Lambda - 3 sin(theta) cos(theta)
+            Lambda'' = Lambda [(theta' + 1)^2 + 3 cos^2(theta) - 1] - u
 
-    theta is the libration angle from the local vertical (positive forward, along track).
-    Retrieval is unstable under constant tension; the task is the paper's: from
-    (0, 0, 1, 0) to x_f = (0, 0, 0.05, 0) (1 km) in two orbits.
+        theta is the libration angle from the local vertical (positive forward, along track).
+        Retrieval is unstable under constant tension; the task is the paper's: from
+        (0, 0, 1, 0) to x_f = (0, 0, 0.05, 0) (1 km) in two orbits.
 
-    ## Action Space
+        ## Action Space
 
-    ``Box(-1, 1, (1,), float32)``: normalised tension, mapped affinely to u in [0, u_max]
-    (a tether cannot push); ``action_to_tension`` / ``tension_to_action`` convert both ways.
-    Out-of-range actions are clipped and flagged (``info["action_clipped"]``; below -1 also
-    ``info["negative_tension_requested"]``); NaN or inf raise ValueError.
+        ``Box(-1, 1, (1,), float32)``: normalised tension, mapped affinely to u in [0, u_max]
+        (a tether cannot push); ``action_to_tension`` / ``tension_to_action`` convert both ways.
+        Out-of-range actions are clipped and flagged (``info["action_clipped"]``; below -1 also
+        ``info["negative_tension_requested"]``); NaN or inf raise ValueError.
 
-    ## Observation Space
+        ## Observation Space
 
-    ``"state"`` (default): ``Box(float64)`` of (theta, theta', Lambda, Lambda'), bounds
-    +-(pi, 20, 4, 20) (generous: only a terminating step can leave them).
-    ``"measurement"``: (range, line of sight, reel length, reel rate), noisy, see
-    :func:`tether_env.envs.tether_base.default_sensors`.
+        ``"state"`` (default): ``Box(float64)`` of (theta, theta', Lambda, Lambda'), bounds
+        +-(pi, 20, 4, 20) (generous: only a terminating step can leave them).
+        ``"measurement"``: (range, line of sight, reel length, reel rate), noisy, see
+        :func:`tether_env.envs.tether_base.default_sensors`.
 
-    ## Rewards
+        ## Rewards
 
-    Minus the paper's cost over the step,
-    1/2 int [(x - x_f)' Q (x - x_f) + R (u - u_d)^2] dtau (Q = I, R = 1, u_d = 0.15), integrated
-    by the same RK4 stages as the state, and at the last step also minus
-    1/2 (x_N - x_f)' S_f (x_N - x_f) with S_f = diag(1, 1, 10, 1): the undiscounted return of a
-    complete episode is exactly -J. Losing the tether costs ``termination_penalty`` (100) more,
-plus the state cost of the remaining time at the failing step's rate (the cheapest way of flying
-on in the state it failed in), so that ending an episode early never saves cost.
+        Minus the paper's cost over the step,
+        1/2 int [(x - x_f)' Q (x - x_f) + R (u - u_d)^2] dtau (Q = I, R = 1, u_d = 0.15), integrated
+        by the same RK4 stages as the state, and at the last step also minus
+        1/2 (x_N - x_f)' S_f (x_N - x_f) with S_f = diag(1, 1, 10, 1): the undiscounted return of a
+        complete episode is exactly -J. Losing the tether costs ``termination_penalty`` (100) more,
+    plus the state cost of the remaining time at the failing step's rate (the cheapest way of flying
+    on in the state it failed in), so that ending an episode early never saves cost.
 
-    ## Starting State
+        ## Starting State
 
-    (0, 0, 1, 0), or ``options={"initial_state": x0}``, plus Gaussian perturbations of std
-    ``initial_state_std`` drawn from ``np_random`` when configured (default none).
+        (0, 0, 1, 0), or ``options={"initial_state": x0}``, plus Gaussian perturbations of std
+        ``initial_state_std`` drawn from ``np_random`` when configured (default none).
 
-    ## Episode End
+        ## Episode End
 
-    Terminated at ``episode_time`` (4 pi, 1257 steps at the default sample; the last step is
-    shortened to end exactly there) with ``info["termination_reason"] == "episode_end"``: the
-    task's end, where its terminal cost is charged, is a terminal state and not a time limit
-    (:mod:`tether_env.envs.episode_end`). Terminated earlier when the tether is lost: Lambda <=
-    ``min_length`` (0.01; ``"reeled_in"``), |theta| > ``max_libration`` (90 deg;
-    ``"tumbling"``), Lambda >= ``max_length`` (1.5; ``"overdeployed"``: more tether paid out
-    than the reel holds) or a non-finite state (``"diverged"``). Never truncated.
+        Terminated at ``episode_time`` (4 pi, 1257 steps at the default sample; the last step is
+        shortened to end exactly there) with ``info["termination_reason"] == "episode_end"``: the
+        task's end, where its terminal cost is charged, is a terminal state and not a time limit
+        (:mod:`tether_env.envs.episode_end`). Terminated earlier when the tether is lost: Lambda <=
+        ``min_length`` (0.01; ``"reeled_in"``), |theta| > ``max_libration`` (90 deg;
+        ``"tumbling"``), Lambda >= ``max_length`` (1.5; ``"overdeployed"``: more tether paid out
+        than the reel holds) or a non-finite state (``"diverged"``). Never truncated.
 
-    ## Arguments
+        ## Arguments
 
-    ``gym.make("tether_env/RigidTetherRetrieval-v0", render_mode=None, observation="state",
-    control_dt=0.01, episode_time=4*pi, u_max=8.0, substeps=1, initial_state=None,
-    initial_state_std=None, sensors=None, faults=(), Q=None, R=1.0, S_f=None,
-    u_desired=0.15, x_target=None, min_length=0.01, max_length=1.5, max_libration=pi/2,
-    termination_penalty=100.0, parameters=None)``. ``substeps``: RK4 steps per sample (one is
-    accurate to ~1e-10 per sample at the default 0.01). ``parameters``
-    (:class:`TetherParameters`) sets the orbit and the force unit of ``info["tension_N"]``.
-    ``faults``: :class:`tether_env.faults.Fault` specs (onsets in seconds) on the actuator
-    ``"reel"`` (the applied tension becomes k u + b, clipped to [0, u_max]) and on the sensors.
+        ``gym.make("tether_env/RigidTetherRetrieval-v0", render_mode=None, observation="state",
+        control_dt=0.01, episode_time=4*pi, u_max=8.0, substeps=1, initial_state=None,
+        initial_state_std=None, sensors=None, faults=(), Q=None, R=1.0, S_f=None,
+        u_desired=0.15, x_target=None, min_length=0.01, max_length=1.5, max_libration=pi/2,
+        termination_penalty=100.0, parameters=None)``. ``substeps``: RK4 steps per sample (one is
+        accurate to ~1e-10 per sample at the default 0.01). ``parameters``
+        (:class:`TetherParameters`) sets the orbit and the force unit of ``info["tension_N"]``.
+        ``faults``: :class:`tether_env.faults.Fault` specs (onsets in seconds) on the actuator
+        ``"reel"`` (the applied tension becomes k u + b, clipped to [0, u_max]) and on the sensors.
 
-    ``info``: ``state`` (true), ``time`` (τ), ``tension`` (applied, nondimensional),
-    ``commanded_tension``, ``tension_N``, ``termination_reason`` (None while it runs),
-    ``action_clipped``, ``negative_tension_requested``, ``slack`` (zero tension), ``step_cost``
-    (the objective's share of this step: running cost, plus the terminal cost on the last step;
-    the reward is −step_cost, minus the loss charges when the tether is lost), and with faults
-    ``faults`` and ``sensor_valid``.
+        ``info``: ``state`` (true), ``time`` (τ), ``tension`` (applied, nondimensional),
+        ``commanded_tension``, ``tension_N``, ``termination_reason`` (None while it runs),
+        ``action_clipped``, ``negative_tension_requested``, ``slack`` (zero tension), ``step_cost``
+        (the objective's share of this step: running cost, plus the terminal cost on the last step;
+        the reward is −step_cost, minus the loss charges when the tether is lost), and with faults
+        ``faults`` and ``sensor_valid``.
 
-    ## Version History
+        ## Version History
 
-    * v0: initial version; ``episode_time`` (was ``episode_length``) and ``info["step_cost"]``
-      (was ``info["cost"]``, which included the termination penalty) name what both plant
-      families share. The end at ``episode_time`` is a termination (``"episode_end"``; it was
-      a truncation, so learners bootstrapped past the terminal cost), and losing the tether
-      also charges the remaining time's state cost (it was cheaper than flying on badly:
-      paying out at zero tension cost 113, holding the tension 61, tumbling up to 165).
+        * v0: initial version; ``episode_time`` (was ``episode_length``) and ``info["step_cost"]``
+          (was ``info["cost"]``, which included the termination penalty) name what both plant
+          families share. The end at ``episode_time`` is a termination (``"episode_end"``; it was
+          a truncation, so learners bootstrapped past the terminal cost), and losing the tether
+          also charges the remaining time's state cost (it was cheaper than flying on badly:
+          paying out at zero tension cost 113, holding the tension 61, tumbling up to 165).
     """
 
     def __init__(self, render_mode: str | None = None, substeps: int = 1, **kwargs: Any):
@@ -189,8 +190,8 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         options = dict(options) if isinstance(options, dict) else options
-        mask = self._reset_mask(
-            options.pop("reset_mask", None) if isinstance(options, dict) else None
+        mask = reset_mask(
+            options.pop("reset_mask", None) if isinstance(options, dict) else None, self.num_envs
         )
         options = check_reset_options(options, ("initial_state",))
         super().reset(seed=seed)
@@ -214,21 +215,6 @@ class RigidTetherRetrievalVectorEnv(RetrievalTask, VectorEnv):
             )
         self._prev_done[mask] = False
         return self._x.copy(), {"state": self._x.copy(), "time": self._time.copy()}
-
-    def _reset_mask(self, mask) -> np.ndarray:
-        """The sub-environments a reset restarts: all, or those of ``options["reset_mask"]``
-        (Gymnasium's convention: a bool array of shape (num_envs,) with at least one True; the
-        others continue, a pending autoreset included)."""
-        if mask is None:
-            return np.ones(self.num_envs, dtype=bool)
-        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
-            raise TypeError(f'options["reset_mask"] must be a numpy bool array, got {mask!r}')
-        if mask.shape != (self.num_envs,) or not mask.any():
-            raise ValueError(
-                f'options["reset_mask"] must have shape ({self.num_envs},) and a True entry, '
-                f"got {mask!r}"
-            )
-        return mask.copy()
 
     def step(self, actions):
         raw, clipped = self.validate_actions(actions, (self.num_envs,))

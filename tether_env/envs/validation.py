@@ -16,6 +16,7 @@ __all__ = [
     "matrix",
     "numeric_array",
     "positive_integer",
+    "reset_mask",
     "real_number",
     "state_std",
     "state_vector",
@@ -110,3 +111,18 @@ def matrix(value, name: str, shape: tuple) -> np.ndarray:
     if array.shape != shape or not np.all(np.isfinite(array)):
         raise ValueError(f"{name} must be a finite array of shape {shape}, got {array!r}")
     return array
+
+
+def reset_mask(mask, num_envs: int) -> np.ndarray:
+    """The sub-environments a vector environment's reset restarts: all when ``mask`` is None,
+    else a copy of ``options["reset_mask"]``, checked as Gymnasium's vector environments do (a
+    numpy bool array of shape (num_envs,) with at least one True entry)."""
+    if mask is None:
+        return np.ones(num_envs, dtype=bool)
+    if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
+        raise TypeError(f'options["reset_mask"] must be a numpy bool array, got {mask!r}')
+    if mask.shape != (num_envs,) or not mask.any():
+        raise ValueError(
+            f'options["reset_mask"] must have shape ({num_envs},) and a True entry, got {mask!r}'
+        )
+    return mask.copy()

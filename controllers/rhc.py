@@ -15,6 +15,8 @@ import numpy as np
 
 from controllers.evaluation import Diagnostics
 from controllers.pseudospectral import OCPResult, OptimalControlProblem, solve_ocp
+from controllers.pseudospectral.inputs import guess_part
+from controllers.pseudospectral.problem import float_array
 
 __all__ = ["DecisionLog", "PersistentFallbackWarning", "RecedingHorizonPolicy"]
 
@@ -41,6 +43,13 @@ class DecisionLog:
     applied: list = field(default_factory=list)
     fallback_warnings: int = 0
     """Episodes in which a :class:`PersistentFallbackWarning` was issued."""
+    retries: int = 0
+    """Decisions whose warm-started solve failed and that were solved again from
+    ``initial_guess`` (their latency and iterations include both solves; their status is the
+    second's)."""
+    clipped_actions: int = 0
+    """Decisions whose action (``to_action`` of the control) lay outside [action_low,
+    action_high] in some component and was clipped to it."""
 
     @property
     def failures(self) -> int:
@@ -50,6 +59,36 @@ class DecisionLog:
     def fallbacks(self) -> int:
         """Decisions whose solve failed, so that the previous plan or u_d was applied."""
         return sum(1 for a in self.applied if a in ("previous plan", "u_d"))
+
+
+def _unchanged(control):
+    """The default ``to_action``: the control is the action."""
+    return control
+
+
+def _check_initial_guess(initial_guess, returned: bool = False) -> None:
+    """TypeError / ValueError naming ``initial_guess`` unless it is None, a callable or a
+    tuple (x, u[, lam]) of finite numbers (their shapes are checked against the problem's at
+    the first solve); ``returned``: the value a callable initial_guess returned, a tuple."""
+    if not returned and (initial_guess is None or callable(initial_guess)):
+        return
+    if not isinstance(initial_guess, tuple | list):
+        expected = (
+            "a tuple (x, u[, lam])"
+            if returned
+            else "None, a tuple (x, u[, lam]) or a callable initial_guess(state, time)"
+        )
+        raise TypeError(
+            f"initial_guess must {'return' if returned else 'be'} {expected}, got "
+            f"{type(initial_guess).__name__}"
+        )
+    if not 2 <= len(initial_guess) <= 3:
+        raise ValueError(
+            f"initial_guess must be a tuple (x, u[, lam]), got length {len(initial_guess)}"
+        )
+    for name, part in zip(("x", "u", "lam"), initial_guess, strict=False):
+        if not np.all(np.isfinite(float_array(f"initial_guess {name}", part))):
+            raise ValueError(f"initial_guess {name} contains NaN or inf")
 
 
 class _SubEnvState:
@@ -69,17 +108,31 @@ class RecedingHorizonPolicy:
     Parameters
     ----------
     problem : OptimalControlProblem or callable
-        The prior model and objective over one horizon, or a factory ``problem(observation,
-        time) -> OptimalControlProblem`` called at every decision (for models whose parameters
-        change, e.g. from an estimator).
+        The prior model and objective over one horizon, or a factory ``problem(state, time) ->
+        OptimalControlProblem`` called at every decision with the plant state (the output of
+        ``state_from_obs``) and the policy's clock (for models whose parameters change, e.g.
+        from an estimator, or horizons that shrink towards a fixed final time).
     control_dt : float
         Sample period (the problem's time unit); the policy's clock advances by it per call.
-    to_action : callable
+    to_action : callable, optional
         Maps the solver's control (array (m,)) to the environment's action (for the tether
-        environments, their ``tension_to_action``). Actions are clipped to ``action_low`` /
-        ``action_high``.
+        environments, their ``tension_to_action``). Default: the control is the action.
     action_low, action_high : float or array
-        Bounds of the environment's action space (default [-1, 1]).
+        Bounds of the environment's action space (default [-1, 1]); see "Actions".
+        :meth:`for_action_space` takes them from a Box action space instead.
+    state_from_obs : callable, optional
+        ``state_from_obs(observation) -> state (n,)``: the plant state, in the units of the
+        problem's dynamics, that an observation describes (e.g. an angle observed as its
+        cosine and sine). Default: the observation is the state.
+    initial_guess : None, tuple or callable
+        The guess of every solve without a warm start (the first decision of an episode, and
+        decisions after failures left no plan covering the current time): None takes the
+        problem's x_desired and u_desired; a tuple (x, u[, lam]) of nodal values or constants
+        broadcast to them, as :func:`solve_ocp`'s ``guess``; a callable ``initial_guess(state,
+        time)`` returning such a tuple (e.g. a heuristic trajectory simulated from the state).
+        When it is given, a warm-started solve that fails is solved again from it before the
+        decision falls back (:attr:`DecisionLog.retries`): the previous plan is a poor guess
+        when the plant did what the model cannot (hit a wall, was pushed).
     degree, alpha, beta, method, tol, max_iter, max_tail_ratio
         Solver settings (see :func:`solve_ocp`); ``beta`` defaults to ``alpha``. The defaults,
         N = 30, alpha = beta = 0.94, Newton, are the paper's retrieval settings with our method.
@@ -97,16 +150,30 @@ class RecedingHorizonPolicy:
 
     Observations
     ------------
-    The observation is taken as the plant's state, in the units of the problem's dynamics:
-    it is the initial condition x0 of every solve. Do not put an observation normalisation
-    (e.g. ``gymnasium.wrappers.NormalizeObservation``) or any other transformation of the
-    state between the environment and this policy: the solves then start from a state the
-    model does not describe, fail or steer the wrong plant, and the policy falls back.
+    Every row of the observation is mapped by ``state_from_obs`` (identity by default) to
+    the plant state in the units of the problem's dynamics: the initial condition x0 of the
+    solve. The raw observation must be finite, and so must the state, of shape (n,). Do not
+    put an observation normalisation (e.g. ``gymnasium.wrappers.NormalizeObservation``) or
+    any other transformation that ``state_from_obs`` does not undo between the environment
+    and this policy: the solves then start from a state the model does not describe, fail or
+    steer the wrong plant, and the policy falls back.
+
+    Actions
+    -------
+    The action is ``to_action(u)`` of the plan's control u at the current time, clipped
+    componentwise to [action_low, action_high] and returned as float32. A plan whose control
+    maps outside that box is therefore applied clipped, not as planned, and the decision is
+    counted in :attr:`DecisionLog.clipped_actions` (:attr:`clipped_actions` sums them). Give
+    the problem ``control_bounds`` equal to the action space (mapped back through
+    ``to_action``) so that the plan itself respects the actuator: the solver then optimises
+    with the bound instead of having it imposed afterwards, and the counter stays at zero.
 
     Errors and fallbacks
     --------------------
-    Invalid settings raise ValueError at construction; an observation that is not finite or
-    does not match the problem's state raises ValueError at ``predict``. A failed solve is not
+    Invalid settings raise TypeError / ValueError naming the argument at construction; an
+    observation or a state that is not finite, or a state that does not match the problem's,
+    raises ValueError at ``predict``, and so does a guess from ``initial_guess`` that
+    :func:`solve_ocp` rejects (the message names ``initial_guess``). A failed solve is not
     an error: the decision falls back to the last successful plan at the current time, else
     to u_d, and ``logs`` records it (:attr:`DecisionLog.fallbacks`). After
     ``fallback_warning_after`` consecutive failed solves the policy issues one
@@ -124,9 +191,11 @@ class RecedingHorizonPolicy:
         problem: OptimalControlProblem | Callable,
         *,
         control_dt: float,
-        to_action: Callable,
+        to_action: Callable | None = None,
         action_low=-1.0,
         action_high=1.0,
+        state_from_obs: Callable | None = None,
+        initial_guess: tuple | Callable | None = None,
         degree: int = 30,
         alpha: float = 0.94,
         beta: float | None = None,
@@ -142,10 +211,23 @@ class RecedingHorizonPolicy:
             if not isinstance(problem, OptimalControlProblem):
                 raise TypeError(
                     "problem must be an OptimalControlProblem or a factory "
-                    f"problem(observation, time), got {type(problem).__name__}"
+                    f"problem(state, time), got {type(problem).__name__}"
                 )
-        if not callable(to_action):
+        if to_action is not None and not callable(to_action):
             raise TypeError(f"to_action must be callable, got {type(to_action).__name__}")
+        if state_from_obs is not None and not callable(state_from_obs):
+            raise TypeError(
+                "state_from_obs must be None or a callable state_from_obs(observation) -> "
+                f"state, got {type(state_from_obs).__name__}"
+            )
+        _check_initial_guess(initial_guess)
+        low = float_array("action_low", action_low)
+        high = float_array("action_high", action_high)
+        if np.isnan(low).any() or np.isnan(high).any() or np.any(low > high):
+            raise ValueError(
+                f"action_low and action_high need low <= high, got {action_low!r} and "
+                f"{action_high!r}"
+            )
         if not (isinstance(control_dt, int | float | np.number) and control_dt > 0):
             raise ValueError(f"control_dt must be > 0, got {control_dt!r}")
         if not (
@@ -161,8 +243,10 @@ class RecedingHorizonPolicy:
             raise ValueError(f'delay must be >= 0 or "measured", got {delay!r}')
         self._problem = problem
         self.control_dt = float(control_dt)
-        self.to_action = to_action
-        self.action_low, self.action_high = action_low, action_high
+        self.to_action = _unchanged if to_action is None else to_action
+        self.action_low, self.action_high = low, high
+        self.state_from_obs = state_from_obs
+        self.initial_guess = initial_guess
         self.solver_options = dict(
             degree=degree,
             alpha=alpha,
@@ -177,6 +261,32 @@ class RecedingHorizonPolicy:
         self.fallback_warning_after = int(fallback_warning_after)
         self._subenvs: list[_SubEnvState] = []
         self.logs: list[DecisionLog] = []
+
+    @classmethod
+    def for_action_space(
+        cls, problem: OptimalControlProblem | Callable, action_space, **options
+    ) -> "RecedingHorizonPolicy":
+        """The policy for an environment's Box action space (e.g. ``env.action_space``):
+        ``action_low`` / ``action_high`` are its ``low`` / ``high``, so that actions are clipped
+        to what the environment accepts and not to the default [-1, 1]. ``options`` are the
+        constructor's other arguments (``control_dt`` among them)."""
+        if not (hasattr(action_space, "low") and hasattr(action_space, "high")):
+            raise TypeError(
+                "action_space must be a Box-like space with low and high bounds, got "
+                f"{type(action_space).__name__}"
+            )
+        for name in ("action_low", "action_high"):
+            if name in options:
+                raise TypeError(f"for_action_space takes {name} from action_space, not as option")
+        low = np.asarray(action_space.low, dtype=float)
+        high = np.asarray(action_space.high, dtype=float)
+        return cls(problem, action_low=low, action_high=high, **options)
+
+    @property
+    def clipped_actions(self) -> int:
+        """Decisions whose action was clipped to the action bounds, over sub-environments and
+        episodes (see "Actions")."""
+        return sum(log.clipped_actions for log in self.logs)
 
     @property
     def fallback_warnings(self) -> int:
@@ -194,26 +304,67 @@ class RecedingHorizonPolicy:
             return self._problem
         return self._problem(observation, time_now)
 
-    def _solve(self, problem, sub: _SubEnvState, log: DecisionLog, observation):
-        """Solve from ``observation`` at the sub-env's clock; the new plan (None on failure)."""
-        warm = sub.plan if sub.plan is not None and sub.plan.t[-1] > sub.time else None
+    def _solve(self, problem, sub: _SubEnvState, log: DecisionLog, state):
+        """Solve from ``state`` at the sub-env's clock; the new plan (None on failure).
+
+        Without a plan covering the current time the solve starts from ``initial_guess``; a
+        warm-started solve that fails is solved again from it, once (``log.retries``)."""
+        guess = sub.plan if sub.plan is not None and sub.plan.t[-1] > sub.time else None
         start = time.perf_counter()
-        result = solve_ocp(problem, observation, sub.time, guess=warm, **self.solver_options)
+        if guess is None and self.initial_guess is not None:
+            guess = self._cold_guess(problem, state, sub.time)
+        result = solve_ocp(problem, state, sub.time, guess=guess, **self.solver_options)
+        iterations = result.iterations
+        if not result.success and isinstance(guess, OCPResult) and self.initial_guess is not None:
+            log.retries += 1
+            cold = self._cold_guess(problem, state, sub.time)
+            result = solve_ocp(problem, state, sub.time, guess=cold, **self.solver_options)
+            iterations += result.iterations
         latency = time.perf_counter() - start
         log.latency.append(latency)
-        log.iterations.append(result.iterations)
+        log.iterations.append(iterations)
         log.status.append(result.status)
         return (result if result.success else None), latency
 
+    def _cold_guess(self, problem, state, time_now):
+        """``initial_guess`` (called if it is a callable) as nodal values, checked: a guess
+        solve_ocp would reject raises here, naming ``initial_guess``."""
+        guess = self.initial_guess
+        if callable(guess):
+            guess = guess(state.copy(), time_now)
+            _check_initial_guess(guess, returned=True)
+        k, n, m = self.solver_options["degree"] + 1, problem.n_states, problem.n_controls
+        shapes = ((k, n), (k, m), (k, n))
+        return tuple(
+            guess_part(f"{name} (from initial_guess)", value, shape)
+            for name, value, shape in zip(("x", "u", "lam"), guess, shapes, strict=False)
+        )
+
+    def _state_of(self, observation):
+        """The plant state an observation row describes (``state_from_obs``), checked."""
+        if self.state_from_obs is None:
+            return observation
+        state = float_array("state_from_obs(observation)", self.state_from_obs(observation))
+        if state.ndim != 1 or not np.all(np.isfinite(state)):
+            raise ValueError(
+                "state_from_obs(observation) must return a finite state of shape (n,), got "
+                f"{state!r} from the observation {observation!r}"
+            )
+        return state
+
     def _step(self, sub: _SubEnvState, log: DecisionLog, observation):
         """One decision for one sub-environment: the control to apply now."""
-        problem = self._problem_at(observation, sub.time)
-        if observation.shape != (problem.n_states,):
-            raise ValueError(
-                f"observation must be the plant state of shape ({problem.n_states},) (one row "
-                f"per sub-environment), got a row of shape {observation.shape}"
+        state = self._state_of(observation)
+        problem = self._problem_at(state, sub.time)
+        if state.shape != (problem.n_states,):
+            source = (
+                "observation must be" if self.state_from_obs is None else "state_from_obs must give"
             )
-        plan, latency = self._solve(problem, sub, log, observation)
+            raise ValueError(
+                f"{source} the plant state of shape ({problem.n_states},) (one row per "
+                f"sub-environment), got a row of shape {state.shape}"
+            )
+        plan, latency = self._solve(problem, sub, log, state)
         self._count_failure(sub, log, plan is None)
         sub.pending.append((sub.time + self._delay_of(latency), plan))
         while sub.pending and sub.pending[0][0] <= sub.time + 1e-12:
@@ -279,10 +430,11 @@ class RecedingHorizonPolicy:
             if starts[i]:
                 self._subenvs[i] = _SubEnvState()
             u = self._step(self._subenvs[i], self.logs[i], row)
+            action = self.to_action(u)
             # np.clip's result, without its dispatch cost (NaN passes through both alike).
-            actions.append(
-                np.minimum(np.maximum(self.to_action(u), self.action_low), self.action_high)
-            )
+            if np.any((action < self.action_low) | (action > self.action_high)):
+                self.logs[i].clipped_actions += 1
+            actions.append(np.minimum(np.maximum(action, self.action_low), self.action_high))
             self._subenvs[i].time += self.control_dt
         actions = np.array(actions, dtype=np.float32)
         return (actions[0] if single else actions), state

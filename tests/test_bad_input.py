@@ -353,7 +353,9 @@ def _run_policy(env, policy, steps, seed=0):
 
 def test_policy_behind_observation_normalisation_warns_once_per_episode():
     env = gym.wrappers.NormalizeObservation(gym.make(RIGID, episode_time=0.3))
-    policy = tether_rhc(env)
+    # Behind the normalisation the solves fail in runs (measured: 4 and 8 in a row in these two
+    # episodes); a warning after 4 consecutive failures fires once in each.
+    policy = tether_rhc(env, fallback_warning_after=4)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         _run_policy(env, policy, 20)
@@ -361,7 +363,7 @@ def test_policy_behind_observation_normalisation_warns_once_per_episode():
     ours = [w for w in caught if issubclass(w.category, PersistentFallbackWarning)]
     assert len(ours) == 2 == policy.fallback_warnings == policy.logs[0].fallback_warnings
     assert "not normalised" in str(ours[0].message)
-    # What the warning reports is in the logs: a run of failed solves of the default length.
+    # What the warning reports is in the logs: a run of failed solves of the warning's length.
     statuses = policy.logs[0].status
     runs = "".join("F" if s != 0 else "." for s in statuses)
     assert "F" * policy.fallback_warning_after in runs and policy.logs[0].fallbacks > 0

@@ -64,7 +64,7 @@ def test_every_kind_runs_on_the_f15_with_its_metrics(every_kind):
         assert record["steps"] == 100 and len(result["latency_ms"]) == 100
         assert math.isfinite(record["cost"]) and record["cost"] > 0
         assert record["fault_onset_s"] == ONSET_S
-        assert not record["terminated"] and record["termination_reason"] is None
+        assert not record["lost"] and record["termination_reason"] == "episode_end"
         assert record["loss_of_control"] is False
         assert record["cost_pre_fault"] > 0 and record["cost_post_fault"] > 0
         assert record["success"] == math.isfinite(record["recovery_s"])

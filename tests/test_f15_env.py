@@ -146,11 +146,14 @@ def test_loss_of_control_terminates_with_penalty():
     assert steps_left > 0 and info["step_cost"] > (75 / 10) ** 2  # at least the roll error's share
 
 
-def test_episode_is_truncated_at_the_time_limit():
+def test_the_episode_terminates_at_its_end_and_never_truncates():
     env = F15FaultEnv(episode_time=0.1)
     env.reset(seed=0)
-    flags = [env.step(env.action_trim)[3] for _ in range(5)]
-    assert flags == [False, False, False, False, True]
+    steps = [env.step(env.action_trim) for _ in range(5)]
+    assert [s[2] for s in steps] == [False, False, False, False, True]
+    assert not any(s[3] for s in steps)
+    assert [s[4]["termination_reason"] for s in steps] == [None] * 4 + ["episode_end"]
+    assert steps[-1][1] == -steps[-1][4]["step_cost"]  # no loss charge at the end
 
 
 def test_render_rgb_array():
@@ -187,9 +190,10 @@ def test_vector_env_autoresets_on_the_next_step():
                        episode_time=0.04)  # fmt: skip
     vec.reset(seed=0)
     trim = np.tile(vec.unwrapped.envs[0].action_trim, (2, 1))
-    _, _, _, truncated, _ = vec.step(trim)
-    _, _, _, truncated, infos = vec.step(trim)
-    assert truncated.all()
+    vec.step(trim)
+    _, _, terminated, truncated, infos = vec.step(trim)
+    assert terminated.all() and not truncated.any()
+    assert list(infos["termination_reason"]) == ["episode_end"] * 2
     _, rewards, terminated, truncated, infos = vec.step(trim)
     assert np.all(rewards == 0) and not terminated.any() and not truncated.any()
     np.testing.assert_array_equal(infos["time"], [0.0, 0.0])
@@ -219,7 +223,7 @@ def test_metrics_take_the_crash_cost_out_of_the_last_step():
 
     env = F15FaultEnv(faults=[])
     episode = rollout(env, FullAileron(), seed=0)
-    assert episode.terminated
+    assert episode.terminated and episode.infos[-1]["termination_reason"] == "bank beyond 75 deg"
     metrics = episode_metrics(episode, env, onset=0.0)
     # The roll error grows smoothly: the last step's tracking cost, once the crash cost is
     # taken out, continues the previous steps' (within the growth of one step).

@@ -103,7 +103,7 @@ def test_compiled_plant_episode_follows_the_numpy_plant():
         assert (ta, ua) == (tb, ub)
         assert info_a["fault"] == info_b["fault"]
         assert info_a["sensor_valid"].tolist() == info_b["sensor_valid"].tolist()
-    assert ua  # the whole episode was compared
+    assert ta and info_a["termination_reason"] == "episode_end"  # the whole episode compared
 
 
 def test_registered_vector_entry_point_is_the_batched_env():

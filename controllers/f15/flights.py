@@ -20,6 +20,7 @@ from controllers.f15.estimation import (
     N_FILTER_STATE,
     F15EstimationModel,
 )
+from tether_env.envs.episode_end import ended_in_loss
 from tether_env.envs.f15_fault import action_to_command, command_to_action
 from tether_env.physics.f15 import F15Plant, euler_from_quaternion_analytic
 from tether_env.physics.f15_sensors import sensor_layout
@@ -178,14 +179,14 @@ class FlightRecord:
     states: np.ndarray
     params: np.ndarray
     onset: float
-    terminated: bool
+    lost: bool  # the aircraft was lost (the episode ended in a loss of control)
 
     def head(self, n_steps: int) -> "FlightRecord":
         """The record of the first ``n_steps`` steps."""
         rows = slice(0, n_steps + 1)
         return FlightRecord(
             self.t[rows], self.observations[rows], self.fresh[rows], self.commands[:n_steps],
-            self.states[rows], self.params[rows], self.onset, self.terminated,
+            self.states[rows], self.params[rows], self.onset, self.lost,
         )  # fmt: skip
 
 
@@ -202,7 +203,7 @@ def fly(env, seed: int, sas: ExcitationSAS) -> FlightRecord:
         states=np.array([i["state"] for i in infos]),
         params=np.array([i["fault_parameters"] for i in infos]),
         onset=float(infos[0]["fault"]["faults"][0]["onset"]),
-        terminated=episode.terminated,
+        lost=ended_in_loss(episode.infos[-1]),
     )
 
 

@@ -5,7 +5,7 @@ Shared by ``scripts/f15_control.py`` and the F-15 family of the head-to-head ben
 
 - cost per step before and after the fault's onset (the environment's tracking cost, the crash
   cost of a loss of control left out: it is counted by ``lost``);
-- ``lost``: the episode ended in a loss of control (envelope exceedance, a termination);
+- ``lost``: the episode ended in a loss of control (envelope exceedance), not at its end;
 - ``effort``: mean squared distance of the (clipped) action from the trim action per step;
 - ``recovery_s``: time from the onset until the aircraft is back inside the band
   (:data:`RECOVERY_BAND`: roll, pitch and altitude errors) for good, i.e. from then to the end;
@@ -15,6 +15,7 @@ Shared by ``scripts/f15_control.py`` and the F-15 family of the head-to-head ben
 import numpy as np
 
 from controllers.evaluation import Episode
+from tether_env.envs.episode_end import ended_in_loss
 from tether_env.physics.f15 import euler_from_quaternion
 
 __all__ = [
@@ -50,7 +51,8 @@ def episode_metrics(episode: Episode, env, onset: float) -> dict:
     )
     after = t >= onset
     outside_after = np.flatnonzero(after & ~inside)
-    if episode.terminated:
+    lost = ended_in_loss(episode.infos[-1])
+    if lost:
         recovery = None
     elif outside_after.size == 0:
         recovery = 0.0
@@ -63,7 +65,7 @@ def episode_metrics(episode: Episode, env, onset: float) -> dict:
     return {
         "cost_pre_fault": float(cost[~after].mean()) if np.any(~after) else None,
         "cost_post_fault": float(cost[after].mean()) if np.any(after) else None,
-        "lost": bool(episode.terminated),
+        "lost": lost,
         "effort": float(effort.mean()),
         "recovery_s": recovery,
     }

@@ -189,7 +189,7 @@ class SeedResult:
     """One seed of one cell: the flight's envelope figures and every filter's run."""
 
     seed: int
-    terminated: bool
+    lost: bool  # the aircraft was lost in the flight
     alpha_max_deg: float
     load_factor: tuple[float, float]
     runs: dict[str, FilterRun]
@@ -251,7 +251,7 @@ def run_seed(
     load = -out["specific_force"][:, 2] / _G
     return SeedResult(
         seed=int(seed),
-        terminated=bool(record.terminated),
+        lost=bool(record.lost),
         alpha_max_deg=float(np.max(out["alpha"]) / _DEG),
         load_factor=(float(load.min()), float(load.max())),
         runs=runs,
@@ -398,7 +398,7 @@ def summarise_cell(cell: Cell, results: Sequence[SeedResult]) -> dict:
     return {
         "cell": dataclasses.asdict(cell),
         "seeds": [r.seed for r in results],
-        "flights_lost": int(sum(r.terminated for r in results)),
+        "flights_lost": int(sum(r.lost for r in results)),
         "out_of_envelope": int(np.sum((loads[:, 0] < low) | (loads[:, 1] > high))),
         "alpha_max_deg": float(max(r.alpha_max_deg for r in results)),
         "load_factor": [float(loads[:, 0].min()), float(loads[:, 1].max())],

@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from tether_env.envs.episode_end import EPISODE_END
 from tether_env.envs.f15_fault_kernels import REASONS, cost_and_envelope
 from tether_env.envs.f15_render import F15Renderer
 from tether_env.envs.validation import (
@@ -33,6 +34,11 @@ __all__ = [
     "action_to_command",
     "command_to_action",
 ]
+
+#: ``info["termination_reason"]`` by code: :data:`REASONS` of the losses of control ("" while
+#: flying), then the task's end at ``episode_time`` (:data:`END_CODE`).
+TERMINATION_REASONS = (*REASONS, EPISODE_END)
+END_CODE = len(REASONS)
 
 _DEG = np.pi / 180.0
 _PHYSICS_DT = 0.01
@@ -276,9 +282,11 @@ class F15FaultEnv(gym.Env):
 
     ## Episode End
 
-    Terminated on loss of control: |bank| > 75°, |pitch| > 45°, α outside [-10°, 30°], altitude
-    more than 2,000 ft below the start, or a non-finite state. Truncated at ``episode_time``
-    (60 s, 3,000 steps of 50 Hz).
+    Terminated at ``episode_time`` (60 s, 3,000 steps of 50 Hz) with
+    ``info["termination_reason"] == "episode_end"``: the task's end, as on the tether
+    (:mod:`tether_env.envs.episode_end`). Terminated earlier on loss of control: |bank| > 75°,
+    |pitch| > 45°, α outside [-10°, 30°], altitude more than 2,000 ft below the start, or a
+    non-finite state. Never truncated.
 
     ## Arguments
 
@@ -300,7 +308,8 @@ class F15FaultEnv(gym.Env):
     that time on; ``fault_parameters``: the same as the plant's parameter vector, k and b of the
     four surfaces then wing damage), plus ``time`` (s), ``command``, sensor freshness/validity,
     ``step_cost`` (the step's tracking cost, the crash cost of a loss of control left out: 0 at
-    reset) and ``termination_reason`` (None, or why control was lost), the keys the tether
+    reset) and ``termination_reason`` (None while flying, ``"episode_end"`` at the end, or why
+    control was lost), the keys the tether
     environments also report. The fault state is updated at each 50 Hz step; physics is RK4 at
     100 Hz.
 
@@ -319,7 +328,8 @@ class F15FaultEnv(gym.Env):
     * v0: Initial version; ``observation="measurement"`` (was ``"sensors"``),
       ``info["time"]``, ``info["termination_reason"]`` and ``info["step_cost"]`` (were
       ``info["t"]`` and ``info["termination"]``, ``""`` while running) name what both plant
-      families share; ``info["fault_parameters"]`` added.
+      families share; ``info["fault_parameters"]`` added; the end at ``episode_time`` is a
+      termination (``"episode_end"``; it was a truncation), as on the tether.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -574,23 +584,26 @@ def _commands(env, times):
 
 
 def _judge(env, x, y, actions, times):
-    """Commands, step costs, rewards, terminations, truncations and loss-of-control codes (into
-    :data:`REASONS`) of rows of ``env``'s configuration whose plants just moved to the rows of
-    x (measurement truths y) under the clipped ``actions``, at ``times`` (s, one per row)."""
+    """Commands, step costs, rewards, terminations, truncations (none) and termination codes
+    (into :data:`TERMINATION_REASONS`) of rows of ``env``'s configuration whose plants just
+    moved to the rows of x (measurement truths y) under the clipped ``actions``, at ``times``
+    (s, one per row)."""
     config = env.config
     commands = _commands(env, times)
     step_cost = np.empty(len(times))
     codes = np.empty(len(times), dtype=np.int64)
     constants = env._step_constants.kernel_constants
     cost_and_envelope(x, y, actions, commands, constants, step_cost, codes)
-    terminated = codes != 0
+    lost = codes != 0
     # A loss of control also costs this step's cost for every step left, as if the aircraft
     # stayed where it was lost: otherwise ending the episode early would be cheaper than flying
     # on with large errors, and an agent would learn to crash.
     steps_left = np.round((config["episode_time"] - times) / env.dt)
-    cost = step_cost + terminated * (config["crash_penalty"] + steps_left * step_cost)
-    truncated = ~terminated & (times >= config["episode_time"] - 1e-9)
-    return commands, step_cost, -cost, terminated, truncated, codes
+    cost = step_cost + lost * (config["crash_penalty"] + steps_left * step_cost)
+    # The task's end is a terminal state, as on the tether (tether_env.envs.episode_end).
+    codes = np.where(~lost & (times >= config["episode_time"] - 1e-9), END_CODE, codes)
+    terminated = codes != 0
+    return commands, step_cost, -cost, terminated, np.zeros_like(terminated), codes
 
 
 def _finish(envs, x, y, actions):
@@ -607,7 +620,7 @@ def _finish(envs, x, y, actions):
         if t >= episode._next_event - 1e-12 or t + 1e-12 >= episode._next_change:
             episode.update_faults(t, x[k])
     observations, fresh, valid = _observe(envs, x, y, times)
-    reasons = [REASONS[code] for code in codes.tolist()]
+    reasons = [TERMINATION_REASONS[code] for code in codes.tolist()]
     parts = (commands, reasons, step_cost, fresh, valid)
     return observations, rewards, terminated, truncated, parts
 

@@ -13,13 +13,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from tether_env.envs.f15_fault import (  # the step functions both environments share
     _PHYSICS_DT,
     _PRIVILEGED,
+    TERMINATION_REASONS,
     F15FaultEnv,
     _checked_actions,
     _judge,
     _observe_rows,
     _to_command,
 )
-from tether_env.envs.f15_fault_kernels import REASONS
 from tether_env.envs.validation import ResetNeeded, positive_integer, reset_mask
 from tether_env.physics.f15 import PARAMETER_NAMES, STATE_NAMES, SURFACE_NAMES
 from tether_env.sensors import SensorBank
@@ -34,8 +34,8 @@ def _object_array(values) -> np.ndarray:
     return array
 
 
-# info["termination_reason"] of each loss-of-control code: what F15FaultEnv reports.
-_REASON_INFO = _object_array([reason or None for reason in REASONS])
+# info["termination_reason"] of each termination code: what F15FaultEnv reports.
+_REASON_INFO = _object_array([reason or None for reason in TERMINATION_REASONS])
 
 
 def _stack_infos(infos):

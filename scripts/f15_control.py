@@ -5,17 +5,21 @@ same seeds:
 
 1. ``lqr``: the fault-unaware LQR designed at trim, fed by the SR-UKF's state estimate.
 2. ``adaptive_rhc``: receding-horizon control with the pseudospectral solver (Newton) on the
-   linear model with the SR-UKF's current fault estimate (horizon 1 s, N = 10, 50 Hz).
+   linear model with the SR-UKF's current fault estimate, for each stabilator half the
+   estimate tells from a healthy one (horizon 1 s, N = 10, 50 Hz).
 3. ``oracle_rhc``: the same controller fed the true state and the true fault.
 
-(:mod:`controllers.f15.control`). Faults: ``locked`` (the left stabilator freezes where it is,
-the environment's default fault) and ``hard_over`` (it runs to +5°), at a time drawn uniformly
-in [8, 12] s. Reports per controller: the environment's tracking cost per step before and after
-the onset, the loss-of-control rate, the control effort (mean |a − a_trim|² per step), the
+(:mod:`controllers.f15.control`). Faults (:data:`tether_env.scenarios.F15_FAULTS`): ``locked``
+(the left stabilator freezes where it is, the environment's default fault), ``hard_over`` (it
+runs to +5°) and ``loss_of_effectiveness`` (k = 0.05), at a time drawn uniformly in [8, 12] s.
+Reports per controller: the environment's tracking cost per step before and after the onset
+(mean over seeds with its Student-t 95 % interval), the post-fault cost's difference from the
+LQR's paired by seed (with its interval), the airspeed term of the post-fault cost, the
+loss-of-control rate, the control effort (mean |a − a_trim|² per step), the
 recovery time (from onset until |roll| < 2°, |pitch error| < 1° and |altitude error| < 50 ft
 hold to the end; :mod:`controllers.f15.metrics`, shared with the head-to-head benchmark), and
 the latency of each decision (filter + controller) with the misses of the 20 ms deadline, plus
-the solver's own latency and its failures.
+the solver's own latency, its failures and the adaptive model's rebuilds.
 """
 
 import argparse
@@ -25,11 +29,13 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import scipy.stats
 
 from agents.cli import positive
 from controllers.evaluation import TimedPolicy, latency_summary
 from controllers.f15 import episode_metrics, fault_onset
 from controllers.threads import pin_single_thread
+from tether_env.envs.f15_fault import TRACKING_ERROR_SCALE, TRACKING_ERROR_WEIGHT
 from tether_env.physics.f15 import euler_from_quaternion
 from tether_env.scenarios import F15_EPISODE_TIME_S as EPISODE_TIME_S
 from tether_env.scenarios import F15_FAULTS as FAULTS
@@ -38,6 +44,7 @@ from tether_env.scenarios import f15_scenario
 
 DEADLINE_S = 0.02
 CONTROLLERS = ("lqr", "adaptive_rhc", "oracle_rhc")
+AIRSPEED = 3  # the airspeed error among the environment's tracking errors
 
 
 KINDS = {"lqr": "baseline", "adaptive_rhc": "rhc+filter", "oracle_rhc": "rhc"}
@@ -60,10 +67,35 @@ def make_controller(name, env_kwargs):
 
 
 def _stats(values):
-    values = [v for v in values if v is not None]
-    if not values:
+    """Mean, standard deviation, count and the Student-t 95 % interval of the mean (the mean
+    itself for one value) of the values that exist; None if none does."""
+    values = np.array([v for v in values if v is not None], dtype=float)
+    if values.size == 0:
         return None
-    return {"mean": float(np.mean(values)), "std": float(np.std(values)), "n": len(values)}
+    mean = float(values.mean())
+    half = 0.0
+    if values.size > 1:
+        spread = values.std(ddof=1) / np.sqrt(values.size)
+        half = float(scipy.stats.t.ppf(0.975, values.size - 1) * spread)
+    return {
+        "mean": mean,
+        "std": float(values.std()),
+        "n": int(values.size),
+        "ci95": [mean - half, mean + half],
+    }
+
+
+def airspeed_cost(episode, onset):
+    """Mean per step after ``onset`` of the airspeed term of the environment's cost,
+    w (ΔV / s)² with its weight w and scale s: the part of the cost that the slow speed mode
+    carries (recovering from the start's ±5 ft/s), whatever the fault."""
+    t = episode.info_array("time")[1:]
+    states = episode.info_array("state")[1:]
+    command = episode.info_array("command")[1:]
+    error = np.linalg.norm(states[:, 3:6], axis=1) - command[:, 3]
+    term = TRACKING_ERROR_WEIGHT[AIRSPEED] * (error / TRACKING_ERROR_SCALE[AIRSPEED]) ** 2
+    after = t >= onset
+    return float(term[after].mean()) if np.any(after) else None
 
 
 def _latency(seconds):
@@ -85,11 +117,17 @@ def run_controller(name, fault, seeds, episode_time, onset=ONSET_S):
     for seed in seeds:
         episode = rollout(env, timed, seed=seed)
         onset = fault_onset(episode)
-        per_seed.append(episode_metrics(episode, env, onset))
+        per_seed.append(
+            {
+                **episode_metrics(episode, env, onset),
+                "airspeed_post_fault": airspeed_cost(episode, onset),
+            }
+        )
         traces.append((episode.info_array("time"), episode.info_array("state"), onset))
     out = {
         "cost_pre_fault": _stats([m["cost_pre_fault"] for m in per_seed]),
         "cost_post_fault": _stats([m["cost_post_fault"] for m in per_seed]),
+        "airspeed_post_fault": _stats([m["airspeed_post_fault"] for m in per_seed]),
         "loss_of_control_rate": float(np.mean([m["lost"] for m in per_seed])),
         "control_effort": _stats([m["effort"] for m in per_seed]),
         "recovery_s": _stats([m["recovery_s"] for m in per_seed]),
@@ -108,29 +146,66 @@ def run_controller(name, fault, seeds, episode_time, onset=ONSET_S):
     return out, traces
 
 
+def paired_differences(results, reference="lqr"):
+    """Add to every controller's results the seed-by-seed difference of its post-fault cost
+    from the ``reference`` controller's (same seeds, same noise), with its 95 % interval: the
+    seeds' spread (mostly the start's airspeed error, common to all) cancels in it."""
+    if reference not in results:
+        return
+    base = [m["cost_post_fault"] for m in results[reference]["per_seed"]]
+    for r in results.values():
+        r[f"post_fault_minus_{reference}"] = _stats(
+            [None if a is None or b is None else a - b
+             for a, b in zip([m["cost_post_fault"] for m in r["per_seed"]], base, strict=True)]
+        )  # fmt: skip
+
+
+def _mean(stats):
+    return "-" if stats is None else f"{stats['mean']:.3g}"
+
+
+def _interval(stats):
+    if stats is None:
+        return "-"
+    low, high = stats["ci95"]
+    return f"{stats['mean']:.3g} [{low:.3g}, {high:.3g}]"
+
+
 def print_table(fault, results, file=sys.stdout):
     print(f"\nFault: {fault} left stabilator", file=file)
     print(
-        f"{'controller':13} {'cost pre':>9} {'cost post':>10} {'lost':>5} {'effort':>8} "
-        f"{'recov s':>8} {'lat med':>8} {'lat p95':>8} {'lat max':>8} {'miss':>5} {'fail':>5}",
+        f"{'controller':13} {'cost pre [95% CI]':>30} {'cost post [95% CI]':>30} "
+        f"{'post - lqr [95% CI]':>33} {'airspeed':>9} {'lost':>5}",
+        file=file,
+    )
+    for name, r in results.items():
+        print(
+            f"{name:13} {_interval(r['cost_pre_fault']):>30} {_interval(r['cost_post_fault']):>30} "
+            f"{_interval(r.get('post_fault_minus_lqr')):>33} "
+            f"{_mean(r['airspeed_post_fault']):>9} "
+            f"{r['loss_of_control_rate']:5.2f}",
+            file=file,
+        )
+    print(
+        f"{'controller':13} {'effort':>8} {'recov s':>8} {'lat med':>8} {'lat p95':>8} "
+        f"{'lat max':>8} {'miss':>5} {'fail':>5} {'rebuilds':>8}",
         file=file,
     )
     for name, r in results.items():
         lat = r["decision_latency_ms"]
-
-        def mean(key, r=r):
-            return "-" if r[key] is None else f"{r[key]['mean']:.3g}"
-
         print(
-            f"{name:13} {mean('cost_pre_fault'):>9} {mean('cost_post_fault'):>10} "
-            f"{r['loss_of_control_rate']:5.2f} {mean('control_effort'):>8} "
-            f"{mean('recovery_s'):>8} {lat['median']:8.2f} {lat['p95']:8.2f} {lat['max']:8.2f} "
-            f"{lat['deadline_misses']:5d} {r.get('solver_failures', 0):5d}",
+            f"{name:13} {_mean(r['control_effort']):>8} {_mean(r['recovery_s']):>8} "
+            f"{lat['median']:8.2f} {lat['p95']:8.2f} {lat['max']:8.2f} "
+            f"{lat['deadline_misses']:5d} {r.get('solver_failures', 0):5d} "
+            f"{r.get('model_rebuilds', '-'):>8}",
             file=file,
         )
     print(
-        "cost: the environment's tracking cost per step (mean over seeds); lat: ms per decision "
-        "(filter + controller); miss: decisions over 20 ms; fail: solver failures.",
+        "cost: the environment's tracking cost per step (mean over seeds, Student-t 95 % "
+        "interval); post - lqr: paired by seed; airspeed: the airspeed term of the post-fault "
+        "cost (mean); lost: share of episodes that lost control; lat: ms per decision "
+        "(filter + controller); miss: decisions over 20 ms; fail: solver failures; rebuilds: "
+        "models built (Riccati solution and re-trim), over all seeds.",
         file=file,
     )
 
@@ -199,6 +274,7 @@ def main(argv=None):
             results[fault][name], traces[fault][name] = run_controller(
                 name, fault, seeds, args.episode_time, args.onset
             )
+        paired_differences(results[fault])
     table_out = sys.stderr if args.json == "-" else sys.stdout
     for fault, by_controller in results.items():
         print_table(fault, by_controller, file=table_out)

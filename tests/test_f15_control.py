@@ -136,3 +136,41 @@ def test_bounded_retrim_after_a_hard_over_respects_the_aileron_stop(model):
     assert u[1] == pytest.approx(0.9 * model.control_low[1])
     assert np.all(u >= 0.9 * model.control_low - 1e-12) and np.all(u <= 0.9 * model.control_high)
     np.testing.assert_allclose(model.A @ x + B @ u + c, 0.0, atol=1e-10)
+
+
+def test_a_fault_estimate_within_the_deflection_resolution_is_flown_on_the_nominal_model(model):
+    """Without excitation the filter fixes only the deflection at the command flown: a k̂ far
+    from 1 whose b̂ makes up for it there is a healthy surface to within the resolution. The
+    controller then flies the nominal model, whose unconstrained plan is the trim LQR's action
+    (a closed form); a half that departs by more is modelled with the estimate."""
+    rhc = FaultAdaptiveRHC(model)
+    command, resolution = model.u_trim[0], rhc.fault_resolution[1]
+    k = np.array([0.75, 1.7])
+    b = (1.0 - k) * command + np.array([0.6, -0.6]) * resolution
+    gain, offset = rhc.model_fault(k, b, command)
+    np.testing.assert_array_equal(gain, [1.0, 1.0])
+    np.testing.assert_array_equal(offset, [0.0, 0.0])
+    estimate = np.concatenate([model.x_trim, k, b])
+    estimate[4] += 1.0 * _DEG
+    estimate[8] += 0.5 * _DEG
+    action, _ = rhc.predict(estimate, episode_start=np.array([True]))
+    x, _, _ = model.split(estimate)
+    np.testing.assert_allclose(action, model.to_action(-model.lqr_gain @ x), atol=2e-3)
+    b_left_faulty = b + np.array([2.0 * resolution, 0.0])
+    gain, offset = rhc.model_fault(k, b_left_faulty, command)
+    expected = model.effective_fault(k, b_left_faulty, command)
+    np.testing.assert_array_equal(gain, [expected[0][0], 1.0])
+    np.testing.assert_array_equal(offset, [expected[1][0], 0.0])
+
+
+def test_after_a_lock_the_adaptive_controller_costs_no_more_than_the_lqr():
+    """On training seeds (the results page reports seeds 0-9), 6 s episodes locked at 2 s:
+    the fault-adaptive RHC behind the SR-UKF costs no more after the lock than the
+    fault-unaware LQR on any seed. Re-trimming on every estimate costs 25 % more on seed 102."""
+    script = load_script("f15_control.py")
+    post = {}
+    for name in ("lqr", "adaptive_rhc"):
+        results, _ = script.run_controller(name, "locked", range(100, 104), 6.0, (2.0, 2.0))
+        assert results["loss_of_control_rate"] == 0.0
+        post[name] = np.array([m["cost_post_fault"] for m in results["per_seed"]])
+    assert np.all(post["adaptive_rhc"] <= post["lqr"] * (1 + 1e-3))

@@ -83,10 +83,14 @@ class FaultAdaptiveRHC:
     control_dt : float
         The environment's control period.
     fault_resolution : (float, float)
-        The model is rebuilt (Riccati solution, re-trim) only when the effective gain moves by
-        more than the first value or the offset by more than the second (rad) from those it
-        was built with (see :meth:`LinearF15Model.effective_fault`); in between the solver
-        reuses its factorisation.
+        Resolution of the fault estimate in gain and in deflection (rad). A stabilator half
+        whose estimated deflection at the current command, k̂ u + b̂, lies within the second
+        value of the command u is modelled fault-free (gain 1, offset 0): the filter cannot
+        tell it from a healthy surface, and re-trimming on that estimate would move the trim
+        by its noise (see :meth:`model_fault`). The model is rebuilt (Riccati solution,
+        re-trim) only when the modelled gain moves by more than the first value or the offset
+        by more than the second from those it was built with; in between the solver reuses
+        its factorisation.
     **options
         Further :class:`~controllers.rhc.RecedingHorizonPolicy` options (tol, max_iter, delay).
 
@@ -178,11 +182,29 @@ class FaultAdaptiveRHC:
             lagrangian_hessian=no_curvature,
         )
 
+    def model_fault(self, k, b, command):
+        """(gain, offset) of each stabilator half for :meth:`LinearF15Model.faulty`, from the
+        estimated k, b and the current stabilator command.
+
+        A half is modelled faulty only where the estimate says it departs from a healthy one
+        at the command flown: where |k̂ u + b̂ − u| exceeds the deflection resolution. Below
+        it the half is fault-free. Without excitation the filter fixes the deflection at the
+        commands flown and nothing else, and the noise of that deflection (about 0.15° rms on
+        the training seeds) would enter the re-trim at every rebuild; a lock where the
+        surface stands, which moves the trim by far less, is then better flown on the
+        nominal model. Faulty halves get :meth:`LinearF15Model.effective_fault`.
+        """
+        k, b = np.asarray(k, dtype=float), np.asarray(b, dtype=float)
+        gain, offset = self.model.effective_fault(k, b, command)
+        departure = k * command + b - command
+        faulty = np.abs(departure) > self.fault_resolution[1]
+        return np.where(faulty, gain, 1.0), np.where(faulty, offset, 0.0)
+
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         x, k, b = self.model.split(observation)
         if episode_start is not None and np.any(episode_start):
             self._command, self._built = self.model.u_trim[0], None
-        self._fault = self.model.effective_fault(k, b, self._command)
+        self._fault = self.model_fault(k, b, self._command)
         action, state = self.rhc.predict(x, state=state, episode_start=episode_start)
         self._command = action_to_command(action, self.model.plant)[0]
         return action, state

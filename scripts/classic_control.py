@@ -11,14 +11,14 @@ trajectories (phase portrait) of each task, to fig_<task>.png.
 """
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from controllers.classic_control import BUILDERS
 from controllers.threads import pin_single_thread
-
-ENV_IDS = ("MountainCarContinuous-v0", "Pendulum-v1")
 
 ZOO_SCORES = {
     "MountainCarContinuous-v0": {
@@ -101,12 +101,64 @@ def plot(env_id: str, trajectories: list, path: str, count: int = 4) -> None:
     plt.close(fig)
 
 
+def evaluate(env_id: str, episodes: int, seed_start: int = 0, progress=None) -> dict:
+    """Mean return of the task's receding-horizon policy over the seeds seed_start,
+    seed_start + 1, ... with ``stable_baselines3.common.evaluation.evaluate_policy``
+    (deterministic, one episode per seed on a one-environment DummyVecEnv), and its solver's
+    figures. ``progress(episode_return)`` is called after every episode.
+
+    Returns a dict: ``returns`` (per seed), ``episode_lengths``, ``latency_ms`` (every
+    decision), ``decisions``, ``converged`` (share of decisions whose solve converged, retries
+    included), ``failures``, ``fallbacks``, ``retries``, ``clipped_actions``, and the
+    ``trajectories`` (observations of every episode) for the plots.
+    """
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    policy = BUILDERS[env_id](gym.make(env_id))
+    vec = make_vec_env(env_id, n_envs=1)
+    returns, lengths, trajectories = [], [], []
+
+    def record(local, _globals):
+        trajectories[-1].append(np.array(local["observations"][0], dtype=float))
+
+    for seed in range(seed_start, seed_start + episodes):
+        vec.seed(seed)
+        trajectories.append([])
+        episode_returns, episode_lengths = evaluate_policy(
+            policy, vec, n_eval_episodes=1, deterministic=True, return_episode_rewards=True,
+            callback=record,
+        )  # fmt: skip
+        returns.append(float(episode_returns[0]))
+        lengths.append(int(episode_lengths[0]))
+        if progress is not None:
+            progress(returns[-1])
+    (log,) = policy.logs
+    return {
+        "returns": returns,
+        "episode_lengths": lengths,
+        "latency_ms": 1e3 * np.array(log.latency),
+        "decisions": len(log.status),
+        "converged": 1.0 - log.failures / len(log.status),
+        "failures": log.failures,
+        "fallbacks": log.fallbacks,
+        "retries": log.retries,
+        "clipped_actions": log.clipped_actions,
+        "trajectories": [np.array(t) for t in trajectories],
+    }
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
-        "--env", nargs="+", choices=ENV_IDS, default=list(ENV_IDS), help="task ids (default both)"
+        "--env",
+        nargs="+",
+        choices=sorted(BUILDERS),
+        default=list(BUILDERS),
+        help="task ids (default both)",
     )
     parser.add_argument("--episodes", type=int, default=100, help="episodes (one per seed)")
     parser.add_argument("--seed-start", type=int, default=0, help="first seed")
@@ -117,8 +169,6 @@ def main(argv=None):
     _threads = pin_single_thread()  # noqa: F841  (the limit holds while referenced)
 
     from tqdm import tqdm
-
-    from controllers.classic_control import evaluate
 
     texts, pictures = [], []
     for env_id in args.env:
@@ -144,7 +194,10 @@ def main(argv=None):
         from agents.benchmark.pages import command_line, write_page
 
         body = "\n\n".join(f"```text\n{text}\n```" for text in texts)
-        body += "".join(f"\n\n![phase portrait]({picture.name})" for picture in pictures)
+        body += "".join(
+            f"\n\n![phase portrait]({os.path.relpath(picture, Path(args.page).parent)})"
+            for picture in pictures
+        )
         write_page(
             args.page,
             "Classic control: the receding-horizon policy against the RL zoo",

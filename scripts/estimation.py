@@ -13,14 +13,23 @@ Scenarios:
   to +5° at the same times (the SAS alone loses the aircraft at +10°).
 - A_jsbsim, the robustness row: scenario A with JSBSim's own f15 as the truth plant
   (:class:`tether_env.envs.f15_jsbsim.JSBSimF15FaultEnv`; the fault is realised through JSBSim's
-  surface commands), our model still inside the filters and the SAS: model mismatch.
+  surface commands), our model inside the SAS and, in the filters, its JSBSim-faithful twin
+  (:data:`FAITHFUL_PRIOR`): model mismatch.
+
+Process noise: ``--tune`` fits the process noise of each row by maximum likelihood of the SR-UKF's
+innovations (:func:`controllers.filters.tuning.tune_process_noise`, one scale per block of
+:data:`controllers.f15.estimation.PROCESS_NOISE_GROUPS`) on the training flights
+:data:`TRAINING_SEEDS`, disjoint from the evaluation seeds, and writes it to
+:data:`PROCESS_NOISE_FILE`; every filter of the row then runs with it (``--noise tuned``, the
+default; ``--noise default`` runs the model's untuned values).
 
 Filters: our SR-UKF (α = 1), our SR-UKF with α = 1e-3, our EKF (complex-step Jacobians), our
 UKF, and FilterPy's UKF (α = 1; it calls the model once per sigma point, so by default it runs on
 the first seed only, ``--filterpy-seeds``, and not in the robustness row: it checks the filter,
-not the plant; ``--filterpy-steps`` shortens its runs). Prints a
-table per scenario; ``--json`` writes the figures, ``--plot DIR`` the figures of one seed and
-RMSE bars.
+not the plant; ``--filterpy-steps`` shortens its runs). Prints two tables per scenario, the
+errors and the consistency (ANEES and ANIS per window with the share of steps inside their 95 %
+χ² bands, :func:`consistency`); ``--json`` writes the figures, ``--plot DIR`` the figures of one
+seed and RMSE bars.
 """
 
 import argparse
@@ -30,6 +39,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import scipy.stats
 
 from agents.cli import positive
 from controllers.threads import pin_single_thread
@@ -55,6 +65,20 @@ FILTER_LABELS = {
     "filterpy_ukf": "FilterPy UKF",
 }
 TRUTH_LABELS = {"ours": "ours (F15Plant)", "jsbsim": "JSBSim's f15"}
+FAITHFUL_PRIOR = {"A_jsbsim"}
+"""Rows whose filters predict with :meth:`~tether_env.physics.f15.F15Params.jsbsim_faithful`
+(JSBSim's sign of CLq, its gravity and rotating Earth) rather than the environment's plant:
+with JSBSim as the truth it divides the pre-fault ANEES by about 5 before any tuning."""
+TRAINING_SEEDS = (1000, 1001)
+"""Seeds of the flights the process noise is tuned on; evaluation seeds must not meet them."""
+PROCESS_NOISE_FILE = Path(__file__).with_name("estimation_process_noise.json")
+"""The tuned process noise per row, written by ``--tune``."""
+TUNED_FILTER = "srukf"
+"""The filter whose innovations are fitted; every filter of a row runs with its Q. In A and B
+the filters' figures at that Q agree to the digits shown (the EKF would cost 7 times as much to
+tune for nothing); in A_jsbsim the SR-UKF with α = 1e-3 and the EKF are not fit for the
+SR-UKF's large velocity noise (false alarms, a divergence; see docs/filters.md) and would need
+their own tuning."""
 
 
 def make_env(scenario: str, episode_time: float, onset=ESTIMATION_ONSET_S):
@@ -70,6 +94,76 @@ def make_env(scenario: str, episode_time: float, onset=ESTIMATION_ONSET_S):
     return environment(**kwargs)
 
 
+def make_model(scenario: str, env, process_std=None):
+    """The filters' model of a row's environment, with process noise ``process_std``: the
+    environment's plant, or for :data:`FAITHFUL_PRIOR` rows its JSBSim-faithful twin (the
+    trim, the SAS and the fault stay the environment's)."""
+    from controllers.f15 import F15EstimationModel
+    from tether_env.physics.f15 import F15Params, F15Plant
+
+    plant = env.plant
+    if scenario in FAITHFUL_PRIOR:
+        plant = F15Plant(F15Params.jsbsim_faithful())
+    suite = env.config["sensors"]
+    return F15EstimationModel(plant, suite, env.trim, dt=env.dt, process_std=process_std)
+
+
+def load_process_noise(scenario: str, path: Path = PROCESS_NOISE_FILE) -> np.ndarray:
+    """The tuned process-noise standard deviations (20,) of a row, from ``--tune``'s file."""
+    entries = json.loads(path.read_text()) if path.exists() else {}
+    if scenario not in entries:
+        raise ValueError(
+            f"no tuned process noise for {scenario!r} in {path}; run scripts/estimation.py "
+            f"--tune --scenarios {scenario}, or use --noise default"
+        )
+    return np.array(entries[scenario]["process_std"])
+
+
+def tune_scenario(scenario: str, seeds, episode_time: float, maxfev: int) -> dict:
+    """Tune the process noise of a row on the flights of ``seeds`` (a JSON-ready entry).
+
+    Maximum likelihood of the SR-UKF's innovations over one scale per group of
+    :data:`~controllers.f15.estimation.PROCESS_NOISE_GROUPS`, from the model's default noise;
+    Nelder-Mead, at most ``maxfev`` evaluations, converged when the simplex spans less than
+    0.05 in every log-variance scale and 0.5 in log-likelihood."""
+    from controllers.f15 import ExcitationSAS, fly
+    from controllers.f15.estimation import DEFAULT_PROCESS_STD, PROCESS_NOISE_GROUPS
+    from controllers.filters.tuning import TrainingRecord, tune_process_noise
+
+    env = make_env(scenario, episode_time)
+    model = make_model(scenario, env)
+    suite = env.config["sensors"]
+    records = []
+    for seed in seeds:
+        flight = fly(env, seed, ExcitationSAS(env.plant, env.trim, suite, dt=env.dt))
+        pairs = zip(flight.observations, flight.fresh, strict=True)
+        measurements = np.array([model.measurement(o, f) for o, f in pairs])
+        records.append(TrainingRecord(flight.commands, measurements))
+    groups = list(PROCESS_NOISE_GROUPS.values())
+    Q0 = np.diag(DEFAULT_PROCESS_STD**2)
+    result = tune_process_noise(
+        lambda Q: model.make_filter(TUNED_FILTER, Q),
+        records,
+        Q0,
+        groups,
+        options={"xatol": 0.05, "fatol": 0.5, "maxfev": maxfev},
+    )
+    return {
+        "process_std": np.sqrt(np.diag(result.Q)).tolist(),
+        "std_scales": dict(zip(PROCESS_NOISE_GROUPS, result.std_scales.tolist(), strict=True)),
+        "training_seeds": list(seeds),
+        "episode_time_s": episode_time,
+        "filter": TUNED_FILTER,
+        "log_likelihood": result.summary.log_likelihood,
+        "anis": result.summary.anis,
+        "success": result.success,
+        "status": result.status,
+        "message": result.message,
+        "evaluations": result.nfev,
+        "failed_evaluations": result.failed_evaluations,
+    }
+
+
 def run_scenario(
     scenario: str,
     seeds,
@@ -77,23 +171,18 @@ def run_scenario(
     filterpy_seeds: int,
     filterpy_steps: int | None = None,
     onset=ESTIMATION_ONSET_S,
+    process_std=None,
 ):
     """Figures of every filter in one scenario, and the runs of the first seed (for plots).
 
     FilterPy's UKF runs on the first ``filterpy_seeds`` seeds, on their first
-    ``filterpy_steps`` steps (all when None)."""
-    from controllers.f15 import (
-        FILTER_KINDS,
-        ExcitationSAS,
-        F15EstimationModel,
-        fly,
-        run_filter,
-        summarise_runs,
-    )
+    ``filterpy_steps`` steps (all when None). ``process_std``: the filters' process noise
+    (default: the model's)."""
+    from controllers.f15 import FILTER_KINDS, ExcitationSAS, fly, run_filter, summarise_runs
 
     env = make_env(scenario, episode_time, onset)
     suite = env.config["sensors"]
-    model = F15EstimationModel(env.plant, suite, env.trim, dt=env.dt)
+    model = make_model(scenario, env, process_std)
     runs = {kind: [] for kind in FILTER_KINDS}
     runs["filterpy_ukf"] = []
     flights = []
@@ -117,12 +206,15 @@ def run_scenario(
             scale = np.maximum(1.0, np.abs(ours))
             agreement.append(float(np.nanmax(np.abs(peer.estimates - ours) / scale)))
     filters = {kind: summarise_runs(r) for kind, r in runs.items() if r}
+    for kind, kind_runs in runs.items():
+        if kind_runs:
+            filters[kind]["consistency"] = consistency(kind_runs, flights, model.sizes)
     out = {
         "sensors": ESTIMATION_SCENARIOS[SCENARIOS[scenario][0]][1],
         "fault": ESTIMATION_SCENARIOS[SCENARIOS[scenario][0]][0],
         "truth": SCENARIOS[scenario][1],
         "seeds": list(seeds),
-        "lost_aircraft": int(sum(f.terminated for f in flights)),
+        "lost_aircraft": int(sum(f.lost for f in flights)),
         "filters": filters,
     }
     if agreement:
@@ -132,6 +224,62 @@ def run_scenario(
             "slowdown_median": fp["median"] / sr["median"],
         }
     return out, flights[0], {kind: r[0] for kind, r in runs.items() if r}
+
+
+def _chi2_band(dof: int) -> list[float]:
+    """Two-sided 95 % band of a χ²(dof) / dof variable."""
+    return [float(scipy.stats.chi2.ppf(q, dof) / dof) for q in (0.025, 0.975)]
+
+
+def consistency(runs, flights, sizes) -> dict:
+    """ANEES and ANIS per window with their 95 % χ² bands, and the share of steps inside.
+
+    At each step the NEES / n (n = 10 flight states) and, at each update, the NIS / m
+    (m measured channels) are averaged over the N runs, each run's window aligned at its
+    start and cut to the shortest run (as :func:`~controllers.f15.flights.summarise_runs`
+    does). For a consistent filter that average lies in [χ²(0.025), χ²(0.975)] / (N n)
+    (resp. N m) at 95 % of the steps. Per window: the time mean of the average (``anees``,
+    ``anis``) and the share of steps inside the band (``*_share_in_band``)."""
+    from controllers.f15.flights import NEES_STATES, WINDOWS, _window_masks
+
+    n_runs, n_states = len(runs), NEES_STATES.size
+    out = {"anees_band": _chi2_band(n_runs * n_states)}
+    series = {"anees": [], "anis": []}
+    for run, flight in zip(runs, flights, strict=False):  # FilterPy's: the first seeds
+        masks = _window_masks(run.t, run.onset)
+        # A shortened run (FilterPy's) covers the head of its flight.
+        channels = np.repeat(flight.fresh[: len(run.t)], sizes, axis=1).sum(axis=1)
+        nis = np.full(len(run.t), np.nan)
+        updated = np.flatnonzero(channels > 0)[: len(run.nis)]
+        nis[updated] = run.nis
+        nees = run.nees / n_states
+        series["anees"].append(
+            {w: (nees[m][np.isfinite(nees[m])], n_states) for w, m in masks.items()}
+        )
+        series["anis"].append(
+            {
+                w: (nis[m][np.isfinite(nis[m])], channels[m][np.isfinite(nis[m])])
+                for w, m in masks.items()
+            }
+        )
+    for name, per_run in series.items():
+        out[name], out[f"{name}_share_in_band"] = {}, {}
+        for window in WINDOWS:
+            length = min(len(r[window][0]) for r in per_run)
+            if length == 0:
+                out[name][window] = out[f"{name}_share_in_band"][window] = None
+                continue
+            average = np.mean([r[window][0][:length] for r in per_run], axis=0)
+            channels = np.asarray(per_run[0][window][1])
+            dof = n_runs * (np.full(length, channels) if channels.ndim == 0 else channels[:length])
+            low, high = (scipy.stats.chi2.ppf(q, dof) / dof for q in (0.025, 0.975))
+            out[name][window] = float(average.mean())
+            out[f"{name}_share_in_band"][window] = float(
+                np.mean((average >= low) & (average <= high))
+            )
+    channels = max(int(c.max()) for r in series["anis"] for _, c in r.values() if c.size)
+    out["anis_band"] = _chi2_band(n_runs * channels)
+    return out
 
 
 def _fmt(value, digits=3):
@@ -171,6 +319,38 @@ def print_table(name: str, result: dict, file=sys.stdout):
         "t_det median s after onset; FA false alarms; fb fallbacks; div divergences.",
         file=file,
     )
+    print(
+        f"{'consistency':15} {'ANEES pre':>9} {'trans':>6} {'post':>6} {'in band':>7} "
+        f"{'trans':>6} {'post':>6} {'ANIS pre':>8} {'trans':>6} {'post':>6} {'in band':>7} "
+        f"{'trans':>6} {'post':>6} {'t_det max':>9} {'miss':>4}",
+        file=file,
+    )
+    for kind, f in result["filters"].items():
+        c = f["consistency"]
+        cells = [
+            c[key][window]
+            for key in ("anees", "anees_share_in_band", "anis", "anis_share_in_band")
+            for window in ("pre_fault", "transient", "post_fault")
+        ]
+        widths = [9, 6, 6, 7, 6, 6, 8, 6, 6, 7, 6, 6]
+        text = " ".join(f"{_fmt(v):>{w}}" for v, w in zip(cells, widths, strict=True))
+        print(
+            f"{FILTER_LABELS[kind]:15} {text} {_fmt(f['t_detect_s']['max']):>9} "
+            f"{f['t_detect_s']['missed']:4d}",
+            file=file,
+        )
+    c = next(iter(result["filters"].values()))["consistency"]
+    print(
+        f"Time means of the per-step Monte Carlo ANEES (10 flight states) and ANIS (per channel) "
+        f"and the share of steps whose average lies in its 95% chi-square band (ANEES "
+        f"[{c['anees_band'][0]:.3f}, {c['anees_band'][1]:.3f}], ANIS [{c['anis_band'][0]:.3f}, "
+        f"{c['anis_band'][1]:.3f}] for the srukf seed count and all channels); t_det max s "
+        f"after onset, miss undetected locks.",
+        file=file,
+    )
+    if "process_noise" in result:
+        scales = ", ".join(f"{k} {v:.3g}" for k, v in result["process_noise"]["std_scales"].items())
+        print(f"Process noise: {result['process_noise']['label']} ({scales}).", file=file)
     if "filterpy_vs_srukf" in result:
         a = result["filterpy_vs_srukf"]
         print(
@@ -271,6 +451,26 @@ def main(argv=None):
     )
     parser.add_argument("--plot", metavar="DIR", help="write PNG figures to DIR")
     parser.add_argument(
+        "--tune",
+        action="store_true",
+        help=f"tune the process noise of the --scenarios on the training seeds "
+        f"{TRAINING_SEEDS} and write it to --noise-file, then stop",
+    )
+    parser.add_argument(
+        "--tune-evaluations",
+        type=positive(int),
+        default=150,
+        help="objective evaluations of a tuning, each a run over every training flight "
+        "(%(default)s)",
+    )
+    parser.add_argument(
+        "--noise",
+        choices=("tuned", "default"),
+        default="tuned",
+        help="process noise of the filters: --noise-file's, or the model's untuned one",
+    )
+    parser.add_argument("--noise-file", type=Path, default=PROCESS_NOISE_FILE, help="JSON")
+    parser.add_argument(
         "--page",
         type=Path,
         default=None,
@@ -279,10 +479,24 @@ def main(argv=None):
     )
     args = parser.parse_args(argv)
     pin_single_thread()
+    if args.tune:
+        entries = json.loads(args.noise_file.read_text()) if args.noise_file.exists() else {}
+        for name in args.scenarios:
+            entries[name] = tune_scenario(
+                name, TRAINING_SEEDS, args.episode_time, args.tune_evaluations
+            )
+            print(f"{name}: {json.dumps(entries[name])}")
+        args.noise_file.write_text(json.dumps(entries, indent=1) + "\n")
+        return
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    if set(seeds) & set(TRAINING_SEEDS):
+        parser.error(f"the evaluation seeds must not meet the training seeds {TRAINING_SEEDS}")
     results, examples = {}, {}
     for name in args.scenarios:
         jsbsim_truth = SCENARIOS[name][1] == "jsbsim"
+        process_std = None
+        if args.noise == "tuned":
+            process_std = load_process_noise(name, args.noise_file)
         result, record, runs = run_scenario(
             name,
             seeds,
@@ -290,7 +504,21 @@ def main(argv=None):
             0 if jsbsim_truth else min(args.filterpy_seeds, args.seeds),
             args.filterpy_steps,
             args.onset,
+            process_std,
         )
+        if process_std is not None:
+            entry = json.loads(args.noise_file.read_text())[name]
+            result["process_noise"] = {
+                "label": f"tuned by maximum likelihood on seeds {entry['training_seeds']}",
+                **entry,
+            }
+        else:
+            from controllers.f15.estimation import PROCESS_NOISE_GROUPS
+
+            result["process_noise"] = {
+                "label": "the model's default",
+                "std_scales": dict.fromkeys(PROCESS_NOISE_GROUPS, 1.0),
+            }
         results[name], examples[name] = result, (record, runs)
     document = {"scenarios": results}
     table_out = sys.stderr if args.json == "-" else sys.stdout

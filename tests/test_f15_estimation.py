@@ -19,6 +19,7 @@ from controllers.f15 import (
     to_filter_state,
     to_plant_state,
 )
+from controllers.f15.estimation import DEFAULT_PROCESS_STD
 from controllers.numdiff import jacobian
 from tether_env.envs.f15_fault import F15FaultEnv
 from tether_env.physics.f15 import (
@@ -167,5 +168,88 @@ def test_estimation_script_figures_on_one_seed(tmp_path):
         sr = filters["srukf"]
         assert sr["fallbacks"] == 0
         assert sr["false_alarms"] == 0
-        assert sr["t_detect_s"]["missed"] == 0 and sr["t_detect_s"]["median"] < 1.0
+        # The tuned fault-parameter noise (about half the default's in both rows) trades
+        # detection time for consistency: 1.4 s in B on this short flight.
+        assert sr["t_detect_s"]["missed"] == 0 and sr["t_detect_s"]["median"] < 1.5
+        consistency = sr["consistency"]
+        assert {"anees", "anees_share_in_band", "anis", "anis_share_in_band"} <= set(consistency)
+        assert 0.0 <= consistency["anees_share_in_band"]["pre_fault"] <= 1.0
+        low, high = consistency["anees_band"]
+        assert low < 1.0 < high
+        assert scenario["process_noise"]["training_seeds"] == [1000, 1001]
         assert sr["rmse"]["velocity_fps"]["pre_fault"] < 0.5
+
+
+def test_process_noise_argument_sets_q_and_is_checked(flight):
+    model, _ = flight
+    env = F15FaultEnv(episode_time=0.1)
+    std = 2.0 * DEFAULT_PROCESS_STD
+    scaled = F15EstimationModel(env.plant, env.config["sensors"], env.trim, process_std=std)
+    np.testing.assert_allclose(np.diag(scaled.augmented.Q), std**2)
+    np.testing.assert_allclose(scaled.augmented.Q, 4.0 * model.augmented.Q)
+    Q = np.diag(np.arange(1.0, N_AUGMENTED + 1.0)) * 1e-8
+    np.testing.assert_allclose(model.make_filter("ekf", Q).Q, Q)
+    with pytest.raises(ValueError, match="process_std"):
+        F15EstimationModel(env.plant, env.config["sensors"], env.trim, process_std=std[:-1])
+
+
+def test_prior_is_the_environments_start_distribution():
+    """The flight-state block of P0 against the covariance of 2000 drawn starts: within the
+    Monte Carlo error where the start is perturbed (u and w move together along the trim
+    velocity), and no smaller than the spread where it is exact."""
+    env = F15FaultEnv(episode_time=0.1)
+    model = F15EstimationModel(env.plant, env.config["sensors"], env.trim)
+    starts = np.array([env.reset(seed=seed)[1]["state"] for seed in range(2000)])
+    deviations = to_filter_state(starts) - model.augmented.x0[:N_FILTER_STATE]
+    sample = np.cov(deviations.T)
+    P0 = model.augmented.P0[:N_FILTER_STATE, :N_FILTER_STATE]
+    perturbed = [1, 3, 4, 5, 7, 8, 9]  # u, w, roll, pitch, rates
+    # The variance of a sample variance of a uniform variable: (9/5 - 1) σ⁴ / N, so 5 of its
+    # standard errors are 0.1 σ² at N = 2000.
+    np.testing.assert_allclose(np.diag(sample)[perturbed], np.diag(P0)[perturbed], rtol=0.1)
+    # The truth's u and w are perfectly correlated; the prior's 0.01 ft/s across the trim
+    # velocity (which keeps it positive definite) leaves 0.996.
+    correlation = sample[1, 3] / np.sqrt(sample[1, 1] * sample[3, 3])
+    assert correlation == pytest.approx(1.0, abs=1e-9)
+    assert P0[1, 3] / np.sqrt(P0[1, 1] * P0[3, 3]) > 0.99
+    exact = [0, 2, 6]  # altitude, v, heading
+    assert np.all(np.diag(sample)[exact] <= np.diag(P0)[exact])
+
+
+@pytest.mark.slow
+def test_shipped_process_noise_is_what_its_tuning_found():
+    """Row A of the shipped file: the stored log-likelihood is reproduced on the training
+    flights, and moving any group's log-variance scale by ±0.5 does not raise it by more than
+    the tuning's tolerance (0.5): the stored values are the likelihood's maximum."""
+    from controllers.f15.estimation import PROCESS_NOISE_GROUPS
+    from controllers.filters.tuning import TrainingRecord, innovation_summary, scaled_covariance
+
+    script = load_script("estimation.py")
+    entry = json.loads(script.PROCESS_NOISE_FILE.read_text())["A"]
+    assert entry["training_seeds"] == list(script.TRAINING_SEEDS)
+    env = script.make_env("A", entry["episode_time_s"])
+    model = script.make_model("A", env)
+    suite = env.config["sensors"]
+    records = []
+    for seed in entry["training_seeds"]:
+        record = fly(env, seed, ExcitationSAS(env.plant, env.trim, suite, dt=env.dt))
+        z = [
+            model.measurement(o, f) for o, f in zip(record.observations, record.fresh, strict=True)
+        ]
+        records.append(TrainingRecord(record.commands, np.array(z)))
+    Q = np.diag(np.asarray(entry["process_std"]) ** 2)
+
+    def log_likelihood(Q):
+        return sum(
+            innovation_summary(model.make_filter(entry["filter"], Q), r).log_likelihood
+            for r in records
+        )
+
+    best = log_likelihood(Q)
+    assert best == pytest.approx(entry["log_likelihood"], rel=1e-9)
+    groups = list(PROCESS_NOISE_GROUPS.values())
+    for g in range(len(groups)):
+        for step in (-0.5, 0.5):
+            theta = np.zeros(len(groups))
+            theta[g] = step
+            assert log_likelihood(scaled_covariance(Q, groups, theta)) < best + 0.5, (g, step)

@@ -39,7 +39,9 @@ from tether_env.physics.f15 import (
 from tether_env.physics.f15_sensors import sensor_truth
 
 __all__ = [
+    "DEFAULT_PROCESS_STD",
     "ESTIMATED_PARAMETERS",
+    "PROCESS_NOISE_GROUPS",
     "N_AUGMENTED",
     "N_FILTER_STATE",
     "PARAMETER_INDEX",
@@ -74,11 +76,29 @@ _STATE_NOISE = np.array(
      1e-4, 1e-4, 1e-6, 1e-6]
 )  # fmt: skip
 _PARAMETER_NOISE = np.array([0.02, 0.02, 0.2 * _DEG, 0.2 * _DEG])
-# Prior of the initial state: the environment's perturbation of the trim (uniform, so
-# half-range / sqrt(3)), and small values where the start is exact.
+DEFAULT_PROCESS_STD = np.concatenate([_STATE_NOISE, _PARAMETER_NOISE])
+"""Process-noise standard deviation per step of each augmented state, before tuning."""
+PROCESS_NOISE_GROUPS = {
+    "translation": [0, 1, 2, 3],
+    "rotation": [4, 5, 6, 7, 8, 9],
+    "actuators": [10, 11, 12, 13, 14, 15],
+    "k": [16, 17],
+    "b": [18, 19],
+}
+"""Blocks of the augmented state that share one process-noise scale when it is tuned: altitude
+and body velocity, attitude and rates, engines and surfaces, and the two fault parameters (few
+scales, so that a tuning costs a few hundred filter runs)."""
+# Prior of the initial state: the environment's perturbation of the trim, uniform, so the
+# variance is half-range² / 3: roll ±2°, pitch ±0.5°, body rates ±0.5°/s, and airspeed ±5 ft/s
+# along the trim velocity (a rank-one block of u, v, w: _AIRSPEED_HALF_RANGE). Where the start
+# is exact (altitude, heading, velocity across its trim direction, engines, surfaces) a standard
+# deviation far below what the sensors resolve keeps P0 positive definite: a wider one claims an
+# uncertainty the start does not have, and the filter stays conservative in the directions the
+# sensors resolve slowly (altitude, airspeed, heading) for the whole flight.
+_AIRSPEED_HALF_RANGE = 5.0
 _INITIAL_STD = np.array(
-    [1.0, 5.0 / np.sqrt(3), 0.1, 0.5, 2.0 * _DEG / np.sqrt(3), 0.5 * _DEG / np.sqrt(3),
-     0.01 * _DEG, *(0.5 * _DEG / np.sqrt(3),) * 3, 1e-3, 1e-3, *(0.01 * _DEG,) * 4]
+    [0.1, *(0.01,) * 3, 2.0 * _DEG / np.sqrt(3), 0.5 * _DEG / np.sqrt(3),
+     0.001 * _DEG, *(0.5 * _DEG / np.sqrt(3),) * 3, 1e-3, 1e-3, *(0.01 * _DEG,) * 4]
 )  # fmt: skip
 _INITIAL_PARAMETER_STD = np.array([0.02, 0.02, 0.05 * _DEG, 0.05 * _DEG])
 
@@ -116,6 +136,10 @@ class F15EstimationModel:
         ``fx`` takes the environment's normalised action (as
         :class:`~controllers.in_the_loop.FilterInTheLoop` passes it) instead of the physical
         control.
+    process_std : array_like, shape (20,), optional
+        Process-noise standard deviation per 0.02 s step of each augmented state (Q is its
+        square on the diagonal); default :data:`DEFAULT_PROCESS_STD`. Tuned values come from
+        :func:`controllers.filters.tuning.tune_process_noise` on training flights.
 
     Attributes
     ----------
@@ -128,8 +152,19 @@ class F15EstimationModel:
     """
 
     def __init__(
-        self, plant: F15Plant, sensors: Sequence, trim, dt: float = 0.02, action_input=False
+        self,
+        plant: F15Plant,
+        sensors: Sequence,
+        trim,
+        dt: float = 0.02,
+        action_input=False,
+        process_std: Sequence[float] | None = None,
     ):
+        std = DEFAULT_PROCESS_STD if process_std is None else np.asarray(process_std, float)
+        if std.shape != (N_AUGMENTED,) or not np.all(np.isfinite(std)) or np.any(std < 0):
+            raise ValueError(
+                f"process_std must be {N_AUGMENTED} finite non-negative numbers, got {std!r}"
+            )
         self.plant, self.trim, self.dt = plant, trim, float(dt)
         self.action_input = action_input
         self.sensor_names = tuple(s.name for s in sensors)
@@ -140,15 +175,18 @@ class F15EstimationModel:
             np.concatenate([np.broadcast_to(s.noise_std, (s.size,)) for s in sensors]) ** 2
         )
         theta0 = plant.nominal_parameters[PARAMETER_INDEX]
+        P0 = np.diag(_INITIAL_STD**2)
+        direction = trim.x[3:6] / np.linalg.norm(trim.x[3:6])
+        P0[1:4, 1:4] += _AIRSPEED_HALF_RANGE**2 / 3.0 * np.outer(direction, direction)
         self.augmented = augment_with_parameters(
             self._propagate,
             self._measure,
-            np.diag(_STATE_NOISE**2),
+            np.diag(std[:N_FILTER_STATE] ** 2),
             to_filter_state(trim.x)[0],
-            np.diag(_INITIAL_STD**2),
+            P0,
             theta0,
             np.diag(_INITIAL_PARAMETER_STD**2),
-            Q_theta=np.diag(_PARAMETER_NOISE**2),
+            Q_theta=np.diag(std[N_FILTER_STATE:] ** 2),
         )
 
     def _full_parameters(self, theta):
@@ -172,8 +210,9 @@ class F15EstimationModel:
         )  # fmt: skip
         return y[:, self.channels]
 
-    def make_filter(self, kind: str) -> KalmanFilterBase:
-        """A fresh filter of one of :data:`FILTER_KINDS` on this model (NaN rows skipped)."""
+    def make_filter(self, kind: str, Q: np.ndarray | None = None) -> KalmanFilterBase:
+        """A fresh filter of one of :data:`FILTER_KINDS` on this model (NaN rows skipped),
+        with the model's process noise or ``Q`` (20 x 20)."""
         options: dict[str, Any] = {"missing": "skip"}
         if kind == "srukf":
             cls = SquareRootUKF
@@ -185,7 +224,10 @@ class F15EstimationModel:
             cls = UnscentedKalmanFilter
         else:
             raise ValueError(f"kind must be one of {FILTER_KINDS}, got {kind!r}")
-        return self.augmented.make_filter(cls, self.R, **options)
+        filt = self.augmented.make_filter(cls, self.R, **options)
+        if Q is not None:
+            filt.Q = Q
+        return filt
 
     def make_filterpy(self):
         """FilterPy's UKF on the same model (α = 1, β = 2, κ = 0), one model call per point."""

@@ -328,7 +328,7 @@ def test_f15_actions_and_options_of_the_wrong_kind_raise_clearly(f15):
 def test_f15_episode_end_and_vector_env_before_reset_raise_reset_needed(f15):
     env = F15FaultEnv(plant=f15.plant, episode_time=0.04)
     env.reset(seed=0)
-    assert [env.step(env.action_trim)[3] for _ in range(2)] == [False, True]
+    assert [env.step(env.action_trim)[2] for _ in range(2)] == [False, True]
     with pytest.raises(ResetNeeded):
         env.step(env.action_trim)
     vec = F15FaultVectorEnv(num_envs=2, episode_time=1.0)

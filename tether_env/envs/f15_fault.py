@@ -28,6 +28,8 @@ from tether_env.sensors import SensorBank
 
 __all__ = [
     "ACTION_WEIGHT",
+    "END_CODE",
+    "TERMINATION_REASONS",
     "TRACKING_ERROR_SCALE",
     "TRACKING_ERROR_WEIGHT",
     "F15FaultEnv",

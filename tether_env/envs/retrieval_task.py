@@ -19,6 +19,7 @@ from tether_env.physics.tether_units import TetherParameters
 
 __all__ = [
     "DEFAULT_U_MAX",
+    "END_CODE",
     "FAILURE_REASONS",
     "MAX_EPISODE_STEPS",
     "TERMINATION_REASONS",

@@ -3,8 +3,10 @@
 :class:`RunRecorder` owns a run directory (see :mod:`agents.training`): it scores the current
 model on the evaluation seeds, appends the score to ``evaluations.csv`` and checkpoints the
 model, the normalisation, the replay buffer and ``metadata.json`` atomically, so an interrupted
-run resumes from its last evaluation. :class:`EvaluateAndCheckpoint` calls it every
-``eval_freq`` environment steps from inside ``model.learn``.
+run resumes from its last evaluation. With selection seeds it also keeps the checkpoint that
+scored best on them (``selected/``), which becomes the run's agent when training ends.
+:class:`EvaluateAndCheckpoint` calls it every ``eval_freq`` environment steps from inside
+``model.learn``.
 
 Importing this module imports stable-baselines3 (and torch).
 """
@@ -21,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from agents.policy import AgentPolicy
+from agents.policy import SELECTED_DIR, AgentPolicy, ship_selected
 
 __all__ = ["EvaluateAndCheckpoint", "RunRecorder"]
 
@@ -67,6 +69,10 @@ class RunRecorder:
         The agent-side wrappers' settings, recorded and reproduced by the evaluated policy.
     environment_wrappers : list
         The environment-side wrappers, recorded in the metadata.
+    selection_costs : callable, optional
+        ``selection_costs(policy_factory) -> array`` of episode costs on the selection seeds:
+        the checkpoint with the lowest mean is saved to ``selected/`` and described in
+        ``metadata["selected"]`` (see :func:`agents.policy.ship_selected`).
     """
 
     def __init__(
@@ -79,14 +85,19 @@ class RunRecorder:
         time_feature_steps: int | None,
         action_center,
         environment_wrappers: Sequence,
+        selection_costs: Callable | None = None,
     ):
         self.out, self.model, self.vec_normalize = out, model, vec_normalize
+        self.selection_costs = selection_costs
         self.metadata = metadata
         self.evaluation_costs = evaluation_costs
         self.time_feature_steps, self.action_center = time_feature_steps, action_center
         self.environment_wrappers = list(environment_wrappers)
         self._started = time.perf_counter()
         self._wall_before = metadata["wall_s"]
+        #: Samples of the environment stepped so far: decisions times the samples each held
+        #: (:class:`agents.wrappers.ActionRepeat`), earlier sessions and the source included.
+        self.samples = int(metadata.get("samples", 0))
 
     def wall_s(self) -> float:
         """Training wall time of the run so far, earlier sessions (and its source) included."""
@@ -106,17 +117,26 @@ class RunRecorder:
             self.action_center,
         )
 
+    def _save_agent(self, directory: Path) -> None:
+        directory.mkdir(exist_ok=True)
+        _atomic_save(lambda p: self.model.save(p), directory / "model.zip")
+        if self.vec_normalize is not None:
+            _atomic_save(lambda p: self.vec_normalize.save(str(p)), directory / "vecnormalize.pkl")
+
+    def ship_selected(self) -> None:
+        """End of training: the selected checkpoint becomes the run's agent."""
+        ship_selected(self.out)
+
     def checkpoint(self) -> None:
         """Save the model, the normalisation, the replay buffer and the metadata."""
         model, out = self.model, self.out
-        _atomic_save(lambda p: model.save(p), out / "model.zip")
-        if self.vec_normalize is not None:
-            _atomic_save(lambda p: self.vec_normalize.save(str(p)), out / "vecnormalize.pkl")
+        self._save_agent(out)
         if hasattr(model, "save_replay_buffer"):
             _atomic_save(lambda p: model.save_replay_buffer(p), out / "replay_buffer.pkl")
         center = self.action_center
         self.metadata.update(
             timesteps=int(model.num_timesteps),
+            samples=self.samples,
             wall_s=self.wall_s(),
             command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
             git_revision=_git_revision(),
@@ -143,21 +163,35 @@ class RunRecorder:
         with open(path, "a", newline="") as handle:
             writer = csv.writer(handle)
             if new_file:
-                writer.writerow(["timesteps", "wall_s", "mean_cost", "std_cost"])
+                writer.writerow(["timesteps", "wall_s", "mean_cost", "std_cost", "samples"])
             writer.writerow(
                 [
                     self.model.num_timesteps,
                     f"{self.wall_s():.2f}",
                     f"{costs.mean():.6g}",
                     f"{costs.std():.6g}",
+                    self.samples,
                 ]
             )
+        if self.selection_costs is not None:
+            tuning_cost = float(self.selection_costs(self.policy).mean())
+            best = self.metadata.get("selected")
+            if best is None or tuning_cost < best["selection_cost"]:
+                self._save_agent(self.out / SELECTED_DIR)
+                self.metadata["selected"] = {
+                    "timesteps": int(self.model.num_timesteps),
+                    "samples": self.samples,
+                    "wall_s": self.wall_s(),
+                    "selection_cost": tuning_cost,
+                    "eval_cost": float(f"{costs.mean():.6g}"),
+                }
         self.checkpoint()
         return costs
 
 
 class EvaluateAndCheckpoint(BaseCallback):
-    """Every ``eval_freq`` environment steps: score on the evaluation seeds, log, checkpoint."""
+    """Every ``eval_freq`` environment steps (decisions, when the environment holds its actions):
+    score on the evaluation seeds, log, checkpoint; count the samples stepped."""
 
     def __init__(self, recorder: RunRecorder, eval_freq: int):
         super().__init__()
@@ -165,6 +199,7 @@ class EvaluateAndCheckpoint(BaseCallback):
         self._next = (recorder.model.num_timesteps // self.eval_freq + 1) * self.eval_freq
 
     def _on_step(self) -> bool:
+        self.recorder.samples += sum(info.get("held_steps", 1) for info in self.locals["infos"])
         if self.num_timesteps >= self._next:
             self._next += self.eval_freq
             costs = self.recorder.evaluate_and_checkpoint()

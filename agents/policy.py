@@ -11,15 +11,33 @@ directory and from a non-editable install::
 torch and stable-baselines3 are imported inside :func:`load_agent`: they take seconds to import.
 """
 
+import csv
 import json
+import os
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from agents.wrappers import centered_action, time_feature
+from agents.wrappers import HeldAction, centered_action, time_feature
 
-__all__ = ["PRETRAINED_DIR", "AgentPolicy", "load_agent", "pretrained_runs", "resolve_run"]
+__all__ = [
+    "PRETRAINED_DIR",
+    "AgentPolicy",
+    "load_agent",
+    "pretrained_runs",
+    "recorded_evaluation",
+    "resolve_run",
+    "restore_last_checkpoint",
+    "ship_selected",
+]
+
+#: During training: the best checkpoint on the selection seeds so far. After training: gone,
+#: its files are the run's ``model.zip`` and ``vecnormalize.pkl``.
+SELECTED_DIR = "selected"
+#: After training: the last checkpoint, which a resumed training continues.
+LAST_DIR = "last"
+_CHECKPOINT_FILES = ("model.zip", "vecnormalize.pkl")
 
 #: The shipped runs, package data of ``agents`` (found through the installed package, so the
 #: working directory does not matter).
@@ -32,6 +50,47 @@ def pretrained_runs() -> list[str]:
         path.parent.relative_to(PRETRAINED_DIR).as_posix()
         for path in PRETRAINED_DIR.glob("**/seed*/metadata.json")
     )
+
+
+def _move_checkpoint(source: Path, target: Path) -> None:
+    target.mkdir(exist_ok=True)
+    for name in _CHECKPOINT_FILES:
+        if (source / name).exists():
+            os.replace(source / name, target / name)
+
+
+def ship_selected(run: Path) -> None:
+    """End of training: the selected checkpoint (``selected/``) becomes the run's agent and the
+    last one moves to ``last/``; nothing without a selected checkpoint."""
+    run = Path(run)
+    if not (run / SELECTED_DIR / "model.zip").exists():
+        return
+    _move_checkpoint(run, run / LAST_DIR)
+    _move_checkpoint(run / SELECTED_DIR, run)
+    (run / SELECTED_DIR).rmdir()
+
+
+def restore_last_checkpoint(run: Path) -> None:
+    """Undo :func:`ship_selected` before a training resumes: the last checkpoint back in the
+    run directory, the selected one back in ``selected/``."""
+    run = Path(run)
+    if not (run / LAST_DIR / "model.zip").exists():
+        return
+    _move_checkpoint(run, run / SELECTED_DIR)
+    _move_checkpoint(run / LAST_DIR, run)
+    (run / LAST_DIR).rmdir()
+
+
+def recorded_evaluation(run: str | Path) -> tuple[int, float]:
+    """(decisions, mean cost on the evaluation seeds) that the run recorded for its agent: the
+    row of ``evaluations.csv`` of the selected checkpoint, else the last row."""
+    run = resolve_run(run)
+    metadata = json.loads((run / "metadata.json").read_text())
+    with open(run / "evaluations.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    timesteps = metadata.get("selected", {}).get("timesteps", int(rows[-1]["timesteps"]))
+    (row,) = [r for r in rows if int(r["timesteps"]) == timesteps][-1:]
+    return int(row["timesteps"]), float(row["mean_cost"])
 
 
 def resolve_run(run: str | Path) -> Path:
@@ -104,10 +163,16 @@ class AgentPolicy:
         return (actions[0] if single else actions), state
 
 
-def load_agent(path: str | Path) -> AgentPolicy:
+def load_agent(path: str | Path, *, on_samples: bool = False):
     """Load a run written by :func:`agents.training.train` as an :class:`AgentPolicy`.
 
-    ``path`` is a run directory or the name of a shipped run (see :func:`resolve_run`)."""
+    ``path`` is a run directory or the name of a shipped run (see :func:`resolve_run`).
+
+    The agent decides once per step of the environment it was trained on, which holds each
+    action for several samples when the run recorded an :class:`agents.wrappers.ActionRepeat`.
+    With ``on_samples=True`` the policy is wrapped for the environment's own samples instead
+    (``gym.make(env_id)`` without the hold): an :class:`agents.wrappers.HeldAction` per recorded
+    hold, so it acts along the same trajectory, deciding every ``repeat`` calls."""
     import pickle
 
     import torch
@@ -127,7 +192,7 @@ def load_agent(path: str | Path) -> AgentPolicy:
         if stats.norm_obs:
             mean, var = stats.obs_rms.mean, stats.obs_rms.var
         clip_obs, epsilon = stats.clip_obs, stats.epsilon
-    return AgentPolicy(
+    policy = AgentPolicy(
         model,
         mean,
         var,
@@ -136,3 +201,8 @@ def load_agent(path: str | Path) -> AgentPolicy:
         metadata.get("time_feature_steps"),
         metadata.get("action_center"),
     )
+    if on_samples:
+        for wrapper in metadata.get("environment_wrappers", []):
+            if isinstance(wrapper, dict) and "agents.wrappers.ActionRepeat" in wrapper:
+                policy = HeldAction(policy, wrapper["agents.wrappers.ActionRepeat"]["repeat"])
+    return policy

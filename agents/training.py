@@ -7,9 +7,12 @@ writes to one directory::
     model.zip          the SB3 model (checkpointed atomically at every evaluation)
     vecnormalize.pkl   VecNormalize statistics (observation and return normalisation)
     replay_buffer.pkl  off-policy algorithms only, for resuming
-    evaluations.csv    timesteps, wall seconds, mean/std episode cost on the evaluation seeds
-    metadata.json      algorithm, env, seed, timesteps, wall time, command, git revision, the
-                       environment-side wrappers (what the agent observes: see agents.wrappers)
+    evaluations.csv    timesteps (the agent's decisions), wall seconds, mean/std episode cost on
+                       the evaluation seeds, samples (environment steps: decisions times the
+                       samples each holds, see agents.wrappers.ActionRepeat)
+    metadata.json      algorithm, env, seed, timesteps, samples, wall time, command, git revision,
+                       the environment-side wrappers (what the agent observes: see
+                       agents.wrappers)
     tb/                TensorBoard logs
 
 Running the same command again resumes from the last checkpoint. A configuration with
@@ -34,13 +37,14 @@ import numpy as np
 import yaml
 
 import tether_env  # noqa: F401  (registers the environments)
-from agents.policy import AgentPolicy, load_agent
+from agents.policy import AgentPolicy, load_agent, restore_last_checkpoint
 from agents.wrappers import AGENT_SIDE_WRAPPERS, CenteredAction, TimeFeature
 from tether_env.scenarios import scenario
 
 __all__ = [
     "ALGORITHMS",
     "EVAL_SEEDS",
+    "TUNING_SEEDS",
     "AgentConfig",
     "AgentPolicy",
     "check_wrapper_order",
@@ -55,6 +59,9 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = PROJECT_ROOT / "agents" / "configs"
 #: Published evaluation seeds, disjoint from the training seeds (0, 1, 2, ...).
 EVAL_SEEDS = tuple(range(10_000, 10_020))
+#: Starts drawn from the training distribution on which hyperparameters are compared
+#: (scripts/search.py), disjoint from the training seeds and from :data:`EVAL_SEEDS`.
+TUNING_SEEDS = tuple(range(5_000, 5_010))
 _ENV_KEYS = (
     "n_timesteps",
     "n_envs",
@@ -64,6 +71,7 @@ _ENV_KEYS = (
     "wrappers",
     "normalize",
     "init_from",
+    "reward_floor",
 )
 
 
@@ -82,6 +90,7 @@ class AgentConfig:
     wrappers: list = field(default_factory=list)
     normalize: dict | bool = False
     init_from: str | None = None
+    reward_floor: float | None = None
     hyperparameters: dict = field(default_factory=dict)
 
 
@@ -175,8 +184,11 @@ def _evaluation_costs(policy_factory, config, seeds):
 
 
 def _source_run(config: AgentConfig, out: Path, seed: int) -> Path | None:
-    """The run a training continues: ``out`` itself when resuming, else the ``init_from`` run
+    """The run a training continues: ``out`` itself when resuming (its ``last/`` checkpoint once
+    training has ended and ``model.zip`` holds the selected one: see
+    :func:`agents.policy.restore_last_checkpoint`), else the ``init_from`` run
     (whose model, normalisation, step count and wall time it continues), else None."""
+    restore_last_checkpoint(out)
     if (out / "model.zip").exists():
         return out
     if config.init_from is None:
@@ -244,15 +256,21 @@ def _metadata(config: AgentConfig, out: Path, seed: int, eval_seeds, source) -> 
             "env_kwargs": config.env_kwargs,
             "wrappers": config.wrappers,
             "normalize": config.normalize,
+            "reward_floor": config.reward_floor,
             "hyperparameters": config.hyperparameters,
         },
     }
     if source is not None:
         started_from = json.loads((source / "metadata.json").read_text())
         metadata["wall_s"] = started_from["wall_s"]
+        metadata["samples"] = started_from["samples"]
         metadata["init_from"] = {
             "path": config.init_from.format(seed=seed),
             "timesteps": started_from["timesteps"],
+            "agent_timesteps": started_from.get("selected", {}).get(
+                "timesteps", started_from["timesteps"]
+            ),
+            "samples": started_from["samples"],
             "wall_s": started_from["wall_s"],
         }
     return metadata
@@ -268,9 +286,17 @@ def train(
     config_path: str | Path | None = None,
     eval_freq: int = 20_000,
     eval_seeds=EVAL_SEEDS[:5],
+    selection_seeds=TUNING_SEEDS[:5],
     progress_bar: bool = True,
 ) -> Path:
-    """Train (or resume) one agent; returns the run directory. See the module docstring."""
+    """Train (or resume) one agent; returns the run directory. See the module docstring.
+
+    At every evaluation the agent is also scored on ``selection_seeds`` (default: tuning seeds,
+    drawn from the training distribution and disjoint from the evaluation seeds); the best of
+    these checkpoints is the run's agent when training ends (``model.zip``, and
+    ``metadata["selected"]``), the last one is kept in ``last/`` for resuming. ``None``: the
+    last checkpoint is the agent. A run started from ``init_from`` trains ``n_timesteps`` (or
+    ``timesteps``) decisions beyond the source's agent."""
     import torch
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
@@ -288,6 +314,10 @@ def train(
         n_envs=config.n_envs,
         seed=seed,
     )
+    if config.reward_floor is not None:
+        from agents.vec_env import RewardFloor
+
+        venv = RewardFloor(venv, config.reward_floor)
     source = _source_run(config, out, seed)
     normalize_kwargs = config.normalize if isinstance(config.normalize, dict) else {}
     if source is not None and config.normalize:
@@ -297,18 +327,32 @@ def train(
         venv = VecNormalize(venv, gamma=gamma, **normalize_kwargs)
     vec_normalize = venv if isinstance(venv, VecNormalize) else None
     model = _model(config, venv, seed, out, source)
+    metadata = _metadata(config, out, seed, eval_seeds, source)
+    if "target_timesteps" not in metadata:
+        started_from_source = source is not None and source != out
+        metadata["target_timesteps"] = total + (model.num_timesteps if started_from_source else 0)
+    elif timesteps is not None:
+        metadata["target_timesteps"] = total
     probe = make_env(env_id, config.env_kwargs, config.wrappers)
+    selection = None
+    if selection_seeds is not None:
+        metadata["selection_seeds"] = list(selection_seeds)
+
+        def selection(policy_factory):
+            return _evaluation_costs(policy_factory, config, selection_seeds)
+
     recorder = RunRecorder(
         out,
         model,
         vec_normalize,
-        _metadata(config, out, seed, eval_seeds, source),
+        metadata,
         lambda policy_factory: _evaluation_costs(policy_factory, config, eval_seeds),
         _wrapper_attribute(probe, TimeFeature, "max_steps"),
         _wrapper_attribute(probe, CenteredAction, "center"),
         environment_wrappers(config.wrappers),
+        selection,
     )
-    remaining = total - model.num_timesteps
+    remaining = metadata["target_timesteps"] - model.num_timesteps
     if remaining > 0:
         model.learn(
             remaining,
@@ -319,5 +363,6 @@ def train(
         )
     if recorder.last_evaluated_timesteps() != model.num_timesteps:
         recorder.evaluate_and_checkpoint()
+    recorder.ship_selected()
     venv.close()
     return out

@@ -55,9 +55,10 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvIndices,
     VecEnvObs,
     VecEnvStepReturn,
+    VecEnvWrapper,
 )
 
-__all__ = ["GymnasiumVecEnv", "unbatch_infos"]
+__all__ = ["GymnasiumVecEnv", "RewardFloor", "unbatch_infos"]
 
 
 def unbatch_infos(infos: dict, num_envs: int) -> list[dict]:
@@ -285,3 +286,38 @@ class GymnasiumVecEnv(VecEnv):
         if self._sub_envs is None:
             return [False] * len(indices)
         return [is_wrapped(self._sub_envs[i], wrapper_class) for i in indices]
+
+
+class RewardFloor(VecEnvWrapper):
+    """Training rewards raised to at least ``floor``: the learner's rewards only.
+
+    The tasks charge a loss (the tether paid out, a tumble, the aircraft out of control) the
+    failing state's cost rate for the time left, so a wild exploratory episode can cost 10^4 to
+    10^5 in one step against ~10^-2 per step of a good retrieval. One such step in a batch blows
+    up the critic's loss (PPO's value loss 5e7, its explained variance 0) and the policy
+    collapses. Clipping the reward, as DQN does on Atari, bounds the targets; ``floor`` is
+    chosen below every ordinary decision's reward and above a loss's, so that a loss still
+    costs more than any episode that flies on. The episode statistics of SB3's ``Monitor``
+    (inside) and every evaluation see the environment's own rewards.
+
+    Parameters
+    ----------
+    venv : VecEnv
+        The training environments.
+    floor : float
+        The lowest reward the learner sees (negative).
+    """
+
+    def __init__(self, venv: VecEnv, floor: float):
+        super().__init__(venv)
+        floor = float(floor)
+        if not np.isfinite(floor) or floor >= 0:
+            raise ValueError(f"reward_floor must be a finite negative number, got {floor!r}")
+        self.floor = floor
+
+    def reset(self) -> VecEnvObs:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        return observations, np.maximum(rewards, self.floor), dones, infos

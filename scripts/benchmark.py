@@ -46,28 +46,29 @@ def _policy_specs(env_id, kinds, agents_root, bench):
     return specs
 
 
-def _rhc_costs_on_training_seeds(rl_specs, policies, bench, **backend_options):
-    """Mean receding-horizon cost per environment on the episodes the RL runs were evaluated
-    on while training (their metadata's ``eval_seeds`` on their training ``env_kwargs``: the
-    tether's perturbed starts, the F-15's training fault), so that the learning curves and the
-    horizontal line compare the same episodes."""
+def _reference_costs_on_training_seeds(rl_specs, policies, bench, **backend_options):
+    """Mean cost of the receding-horizon controller and of the baseline law per environment on
+    the episodes the RL runs were evaluated on while training (their metadata's ``eval_seeds``
+    on their training ``env_kwargs``: the tether's perturbed starts, the F-15's training
+    fault), so that the learning curves and the horizontal lines compare the same episodes."""
     seeds = defaultdict(set)
     training_kwargs = {}
     for spec in rl_specs:
         metadata = json.loads((Path(spec.path) / "metadata.json").read_text())
         seeds[metadata["env_id"]].update(metadata["eval_seeds"])
         training_kwargs.setdefault(metadata["env_id"], metadata["config"]["env_kwargs"])
-    costs = {}
+    costs = defaultdict(dict)
     for env, env_seeds in seeds.items():
-        rhc = [spec for spec in policies.get(env, []) if spec.kind == "rhc"]
-        if rhc:
-            scenario = bench.Scenario("training", training_kwargs[env])
-            tasks = bench.episode_tasks(
-                [env], [scenario], {env: rhc[:1]}, sorted(env_seeds), oracle=False
-            )
-            results = bench.run_tasks(tasks, progress=False, **backend_options)
-            costs[env] = sum(r["record"]["cost"] for r in results) / len(results)
-    return costs
+        scenario = bench.Scenario("training", training_kwargs[env])
+        for kind in ("rhc", "baseline"):
+            specs = [spec for spec in policies.get(env, []) if spec.kind == kind]
+            if specs:
+                tasks = bench.episode_tasks(
+                    [env], [scenario], {env: specs[:1]}, sorted(env_seeds), oracle=False
+                )
+                results = bench.run_tasks(tasks, progress=False, **backend_options)
+                costs[env][kind] = sum(r["record"]["cost"] for r in results) / len(results)
+    return dict(costs)
 
 
 def main(argv=None):
@@ -202,7 +203,7 @@ def main(argv=None):
         rl_specs = [s for specs in policies.values() for s in specs if s.kind == "rl"]
         reference = {}
         if args.episode_time is None:  # a shortened episode is not what training evaluated
-            reference = _rhc_costs_on_training_seeds(
+            reference = _reference_costs_on_training_seeds(
                 rl_specs,
                 policies,
                 bench,

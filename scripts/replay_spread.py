@@ -85,8 +85,9 @@ def header(argv: list[str]) -> list[str]:
         "of the perturbed mean costs; *range / mean*: (max - min) of all the means over the",
         "unperturbed one; *first step parted*: first step at which a perturbed state differs",
         f"by more than {spread.DIVERGENCE_RTOL:g} relative. *chaotic*: range / mean >",
-        f"{spread.CHAOTIC_THRESHOLD:.0%}. Recorded mean: the last row of the run's evaluations.csv",
-        "(6 significant digits); the benchmark rows have none here (see README).",
+        f"{spread.CHAOTIC_THRESHOLD:.0%}. Recorded mean: the evaluation the run recorded for the",
+        "checkpoint it ships (its evaluations.csv, 6 significant digits); the benchmark rows have",
+        "none here (see README).",
     ]
 
 

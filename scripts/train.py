@@ -11,6 +11,11 @@ behind agents.wrappers.FilteredObservation; configs in agents/configs/filter/).
     python scripts/train.py --algo ppo --env tether_env/RigidTetherRetrieval-v0 --seed 0 1 2 \\
         --backend ray
     python scripts/train.py --algo ppo --env tether_env/RigidTetherRetrieval-v0 --filter
+    python scripts/train.py --algo ppo sac td3 --env tether_env/RigidTetherRetrieval-v0 \
+        tether_env/F15Fault-v0 --seed 0 1 2 3 4 --out agents/pretrained
+
+With several algorithms or environments every (algorithm, environment, seed) is one task of the
+pool, and --out is the root of ``[filter/]ALGO/ENV/seed<k>``.
 """
 
 import argparse
@@ -25,9 +30,12 @@ def main(argv=None):
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--algo", choices=ALGORITHMS, required=True)
+    parser.add_argument("--algo", choices=ALGORITHMS, nargs="+", required=True)
     parser.add_argument(
-        "--env", required=True, help="environment id, e.g. tether_env/RigidTetherRetrieval-v0"
+        "--env",
+        nargs="+",
+        required=True,
+        help="environment id(s), e.g. tether_env/RigidTetherRetrieval-v0",
     )
     parser.add_argument(
         "--seed", type=int, nargs="+", default=[0], help="training seed(s) (default: 0)"
@@ -73,29 +81,39 @@ def main(argv=None):
     _limit = pin_single_thread(torch_too=True)
     from agents.benchmark import TrainingJob, run_training_job, train_runs
 
-    config = args.config
-    if config is None and args.filter:
-        config = str(CONFIG_DIR / "filter" / f"{args.algo}.yml")
+    pairs = [(algo, env) for env in args.env for algo in args.algo]
+    several = len(pairs) > 1
+    if several and args.config is not None:
+        parser.error("--config names one algorithm's file: give one --algo and one --env")
 
-    def out_dir(seed):
+    def config_path(algo):
+        if args.config is None and args.filter:
+            return str(CONFIG_DIR / "filter" / f"{algo}.yml")
+        return args.config
+
+    def out_dir(algo, env, seed):
+        variant = "filter/" if args.filter else ""
+        run = f"{variant}{algo}/{env.replace('/', '_')}/seed{seed}"
         if args.out is None:
-            variant = "filter/" if args.filter else ""
-            return f"runs/{variant}{args.algo}/{args.env.replace('/', '_')}/seed{seed}"
+            return f"runs/{run}"
+        if several:
+            return f"{args.out}/{run}"
         return args.out if len(args.seed) == 1 else f"{args.out}/seed{seed}"
 
-    single = len(args.seed) == 1 and args.backend == "local"
+    single = not several and len(args.seed) == 1 and args.backend == "local"
     jobs = [
         TrainingJob(
-            args.algo,
-            args.env,
+            algo,
+            env,
             seed,
-            out_dir(seed),
+            out_dir(algo, env, seed),
             args.timesteps,
-            config,
+            config_path(algo),
             args.eval_freq,
             EVAL_SEEDS[: args.eval_episodes],
             progress_bar=single and not args.no_progress,
         )
+        for algo, env in pairs
         for seed in args.seed
     ]
     if single:  # in this process, with SB3's own progress bar

@@ -11,6 +11,7 @@ from agents.training import (
     ALGORITHMS,
     CONFIG_DIR,
     EVAL_SEEDS,
+    TUNING_SEEDS,
     environment_wrappers,
     load_agent,
     load_config,
@@ -31,6 +32,8 @@ def test_every_algorithm_has_a_config_for_the_tether_envs(algo):
         assert config.n_timesteps > 0 and config.policy == "MlpPolicy"
         env = make_env(env_id, config.env_kwargs, config.wrappers)
         assert env.observation_space.shape == (5,)  # state + time feature
+        # One decision per 10 samples: 126 per 2-orbit episode of 1,257 samples.
+        assert env.get_wrapper_attr("max_steps") == 126
 
 
 @pytest.mark.parametrize("algo", ALGORITHMS)
@@ -39,14 +42,20 @@ def test_every_algorithm_has_a_config_for_the_f15_on_the_estimate_layout(algo):
     env = make_env(F15, config.env_kwargs, config.wrappers)
     # 16 flight states + k, b of both stabilator halves (the filter's layout) + time feature.
     assert env.observation_space.shape == (21,)
-    assert environment_wrappers(config.wrappers) == ["controllers.f15.PrivilegedObservation"]
+    assert environment_wrappers(config.wrappers) == [
+        "controllers.f15.PrivilegedObservation",
+        {"agents.wrappers.ActionRepeat": {"repeat": 5}},
+    ]
 
 
 def test_filter_configs_train_on_estimates_of_the_measurement_envs():
     for env_id in (RIGID, FLEXIBLE):
         config = load_config("ppo", env_id, CONFIG_DIR / "filter" / "ppo.yml")
         assert config.env_kwargs["observation"] == "measurement"
-        assert environment_wrappers(config.wrappers) == ["agents.wrappers.FilteredObservation"]
+        assert environment_wrappers(config.wrappers) == [
+            "agents.wrappers.FilteredObservation",
+            {"agents.wrappers.ActionRepeat": {"repeat": 10}},
+        ]
         env = make_env(env_id, config.env_kwargs, config.wrappers)
         assert env.observation_space.shape == (5,)  # the estimate + time feature
 
@@ -95,9 +104,24 @@ def test_training_resumes_and_the_loaded_policy_matches_the_model(tmp_path):
     second = json.loads((run / "metadata.json").read_text())
     assert second["timesteps"] >= 2048 and second["wall_s"] > first["wall_s"]
     rows = (run / "evaluations.csv").read_text().splitlines()
-    assert rows[0] == "timesteps,wall_s,mean_cost,std_cost"
+    assert rows[0] == "timesteps,wall_s,mean_cost,std_cost,samples"
     steps = [int(r.split(",")[0]) for r in rows[1:]]
     assert steps == sorted(steps) and len(set(steps)) == len(steps)
+    # No hold: one sample per decision, counted across the resumed session.
+    assert [int(r.split(",")[4]) for r in rows[1:]] == steps and second["samples"] == steps[-1]
+    # The agent is the checkpoint that scored best on the selection (tuning) seeds, the last
+    # one is kept for resuming; the recorded evaluation is the selected checkpoint's.
+    from agents.policy import recorded_evaluation
+    from controllers.evaluation import rollout
+
+    selected = second["selected"]
+    assert selected["timesteps"] in steps and second["selection_seeds"] == list(TUNING_SEEDS[:5])
+    assert (run / "last" / "model.zip").exists() and not (run / "selected").exists()
+    timesteps, recorded = recorded_evaluation(run)
+    assert timesteps == selected["timesteps"] and recorded == selected["eval_cost"]
+    env = make_env(RIGID, {"episode_time": 1.0})
+    replayed = -rollout(env, load_agent(run), seed=EVAL_SEEDS[0]).episode_return
+    assert replayed == pytest.approx(recorded, rel=1e-5)
 
     policy = load_agent(run)
     # The same decision as the SB3 model on the VecNormalize-d, time-featured observation.
@@ -115,6 +139,29 @@ def test_training_resumes_and_the_loaded_policy_matches_the_model(tmp_path):
     raw, _ = policy.model.predict(normalised.astype(np.float32), deterministic=True)
     action, _ = policy.predict(obs, episode_start=True)
     np.testing.assert_allclose(action, centered_action(raw, -0.25), rtol=1e-6)
+
+
+def test_the_reward_floor_bounds_what_the_learner_sees_not_what_it_is_scored_on(tmp_path):
+    """Every training reward clipped (floor -1e-9) while the evaluations stay the episode's
+    own cost: the recorded evaluation equals an unclipped replay of the saved agent."""
+    from controllers.evaluation import rollout
+
+    config = tmp_path / "ppo.yml"
+    config.write_text(
+        f"{RIGID}:\n  n_timesteps: 256\n  n_envs: 1\n  n_steps: 128\n  batch_size: 64\n"
+        "  env_kwargs: {episode_time: 0.5}\n  reward_floor: -1.0e-9\n"
+    )
+    run = train(
+        "ppo", RIGID, seed=0, out_dir=tmp_path / "run", config_path=config, eval_freq=256,
+        eval_seeds=EVAL_SEEDS[:1], progress_bar=False,
+    )  # fmt: skip
+    metadata = json.loads((run / "metadata.json").read_text())
+    assert metadata["config"]["reward_floor"] == -1e-9
+    recorded = float((run / "evaluations.csv").read_text().splitlines()[-1].split(",")[2])
+    env = make_env(RIGID, {"episode_time": 0.5})
+    replayed = -rollout(env, load_agent(run), seed=EVAL_SEEDS[0]).episode_return
+    assert recorded == pytest.approx(replayed, rel=1e-5)
+    assert replayed > 1e-3  # far above what the clipped rewards could add up to
 
 
 def test_centered_action_is_a_monotone_bijection_through_the_center():
@@ -186,10 +233,10 @@ def test_an_agent_trained_on_the_f15_acts_on_the_privileged_layout_about_the_tri
         progress_bar=False,
     )
     metadata = json.loads((run / "metadata.json").read_text())
-    assert metadata["environment_wrappers"] == entry.wrappers[:1]
-    assert metadata["time_feature_steps"] == 50
+    assert metadata["environment_wrappers"] == entry.wrappers[:2]  # the layout and the hold
+    assert metadata["time_feature_steps"] == 50 // 5  # decisions of 5 samples in 1 s
     policy = load_agent(run)
-    env = make_env(F15, {"observation": "state", "episode_time": 1.0}, entry.wrappers[:1])
+    env = make_env(F15, {"observation": "state", "episode_time": 1.0}, entry.wrappers[:2])
     observation, _ = env.reset(seed=0)
     features = policy._features(observation[None], [True])  # the step counter starts at 0
     raw, _ = policy.model.predict(features, deterministic=True)
@@ -210,7 +257,7 @@ def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_
     )
     estimate_config = tmp_path / "estimates.yml"
     estimate_config.write_text(
-        f"{RIGID}:\n  n_timesteps: 512\n  init_from: {tmp_path / 'seed'}{{seed}}\n  n_envs: 1\n"
+        f"{RIGID}:\n  n_timesteps: 256\n  init_from: {tmp_path / 'seed'}{{seed}}\n  n_envs: 1\n"
         "  n_steps: 128\n  batch_size: 64\n"
         "  env_kwargs: {episode_time: 0.2, observation: measurement}\n"
         "  wrappers: [agents.wrappers.FilteredObservation, agents.wrappers.TimeFeature]\n"
@@ -223,7 +270,7 @@ def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_
         seed=1,
         out_dir=tmp_path / "same",
         config_path=estimate_config,
-        timesteps=256,
+        timesteps=0,
         **kwargs,
     )
     first, copy = load_agent(source), load_agent(run)
@@ -238,7 +285,9 @@ def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_
     before = json.loads((source / "metadata.json").read_text())
     after = json.loads((run / "metadata.json").read_text())
     assert after["init_from"]["timesteps"] == before["timesteps"] == 256
-    assert after["timesteps"] == 512 and after["wall_s"] > before["wall_s"]
+    # n_timesteps (256) decisions beyond the source's agent.
+    assert after["timesteps"] == after["init_from"]["agent_timesteps"] + 256 == 512
+    assert after["wall_s"] > before["wall_s"]
     assert after["environment_wrappers"] == ["agents.wrappers.FilteredObservation"]
     with pytest.raises(FileNotFoundError, match="init_from"):
         train("ppo", RIGID, seed=2, out_dir=tmp_path / "x", config_path=estimate_config, **kwargs)

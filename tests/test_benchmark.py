@@ -266,11 +266,13 @@ def test_interquartile_mean_across_training_seeds_and_a_reproducible_bootstrap()
                 "negative_tension_requests": 0,
                 "clipped_actions": 0,
                 "lost": False,
+                "decisions": 2,
                 "deadline_misses": 0,
                 "solver_failures": 0,
                 "fallbacks": 0,
                 "oracle_cost": math.nan,
                 "train_timesteps": 1000 * (seed + 1),
+                "train_samples": 10_000 * (seed + 1),
                 "train_wall_s": 60.0,
             },
             "latency_ms": np.array([0.1, 0.2]),
@@ -286,7 +288,12 @@ def test_interquartile_mean_across_training_seeds_and_a_reproducible_bootstrap()
     assert entry["cost"]["ci95"] == again["cost"]["ci95"]
     assert entry["cost"]["ci95"][0] <= 2.6 <= entry["cost"]["ci95"][1]
     assert entry["train_seeds"] == [0, 1, 2, 3] and entry["episodes"] == 8
-    assert entry["training"] == {"timesteps": [1000, 2000, 3000, 4000], "wall_s": [60.0] * 4}
+    assert entry["training"] == {
+        "timesteps": [1000, 2000, 3000, 4000],
+        "samples": [10_000, 20_000, 30_000, 40_000],
+        "wall_s": [60.0] * 4,
+    }
+    assert entry["decisions_per_episode"] == 2
 
 
 def _run_cli(args, capsys):

@@ -9,7 +9,6 @@ environment, not for every seed: a seed that never learned (reported in the READ
 as the evidence of it.
 """
 
-import csv
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -19,6 +18,7 @@ import numpy as np
 import pytest
 
 from agents.benchmark import PRETRAINED_DIR
+from agents.policy import recorded_evaluation
 from agents.training import ALGORITHMS, make_env
 from controllers.evaluation import rollout
 from tether_env.envs.episode_end import ended_in_loss
@@ -38,10 +38,13 @@ def _variant(run: Path) -> str:
     return "filter" if run.relative_to(PRETRAINED_DIR).parts[0] == "filter" else "state"
 
 
-def _last_evaluation(run: Path) -> tuple[int, float]:
-    with open(run / "evaluations.csv") as handle:
-        last = list(csv.DictReader(handle))[-1]
-    return int(last["timesteps"]), float(last["mean_cost"])
+def _action_repeats(metadata: dict) -> list[int]:
+    """The holds of the run's recorded agents.wrappers.ActionRepeat wrappers."""
+    return [
+        wrapper["agents.wrappers.ActionRepeat"]["repeat"]
+        for wrapper in metadata["environment_wrappers"]
+        if isinstance(wrapper, dict) and "agents.wrappers.ActionRepeat" in wrapper
+    ]
 
 
 class RandomPolicy:
@@ -78,16 +81,27 @@ def _env(metadata: dict) -> gym.Env:
     return make_env(metadata["env_id"], config["env_kwargs"], metadata["environment_wrappers"])
 
 
-def test_three_training_seeds_per_algorithm_and_environment():
+def test_five_training_seeds_per_algorithm_and_environment_three_on_estimates():
     seeds = defaultdict(set)
     for run in RUNS:
         metadata = _metadata(run)
         seeds[_variant(run), metadata["algo"], metadata["env_id"]].add(metadata["seed"])
     for env_id in (RIGID, FLEXIBLE, F15):
         for algo in ALGORITHMS:
-            assert len(seeds["state", algo, env_id]) >= 3, (algo, env_id)
+            assert len(seeds["state", algo, env_id]) >= 5, (algo, env_id)
     for env_id in (RIGID, FLEXIBLE):
         assert len(seeds["filter", "ppo", env_id]) >= 3, env_id
+
+
+def test_every_shipped_run_decides_at_a_recorded_rate_and_counts_its_samples():
+    """The shipped runs come from the current recipe: an action held for several samples
+    (agents.wrappers.ActionRepeat), and the samples stepped recorded beside the decisions."""
+    for run in RUNS:
+        metadata = _metadata(run)
+        repeats = _action_repeats(metadata)
+        assert repeats and repeats[0] > 1, run
+        # The last decision of an episode may hold fewer samples.
+        assert metadata["timesteps"] < metadata["samples"] <= repeats[0] * metadata["timesteps"]
 
 
 def _name(run: Path) -> str:
@@ -103,7 +117,8 @@ def _references() -> dict:
 @pytest.mark.slow
 @pytest.mark.parametrize("run", RUNS, ids=_name)
 def test_shipped_run_is_complete_and_reproduces_its_final_evaluation(run):
-    """The final evaluation replayed, as far as another machine reproduces it.
+    """The recorded evaluation of the shipped checkpoint replayed, as far as another machine
+    reproduces it.
 
     The closed loop is deterministic, but last-bit differences between machines (BLAS and MKL
     kernels, library builds) grow along an episode, so the mean cost recorded in
@@ -118,20 +133,18 @@ def test_shipped_run_is_complete_and_reproduces_its_final_evaluation(run):
     instruction on this AMD EPYC), MKL_ENABLE_INSTRUCTIONS=AVX2 / SSE4_2 and
     MKL_CBWR=COMPATIBLE. Observed: the OpenBLAS and MKL instruction switches move episode costs
     by at most 3e-11 relative; MKL_CBWR=COMPATIBLE (another MKL code path, as on another CPU)
-    by up to 1.3e-6, as much as one float32 ulp of the first action (1.9e-6). Over the 33
-    shipped runs the perturbed means span at most 2.4e-6 of the mean (2e-5 for one episode),
-    and no run's evaluation is chaotic; this machine's replay differs from the recorded means
-    by at most 3.8e-6, the recorded rounding.
+    by up to 1.3e-6, as much as one float32 ulp of the first action (1.9e-6): the one-ulp
+    perturbations cover what another machine does. (These switches were measured on the runs
+    shipped before the current ones, which acted on every sample; the reference file is
+    re-measured for every set of shipped runs.)
 
     So the check is twofold, every figure read from the reference file of that measurement:
 
     - the first evaluation seed's per-step costs agree with the recorded ones to
-      ``prefix_rtol`` = 1e-4 over the recorded prefix: the steps (1 to 100, median 100) on
-      which every perturbed replay stayed within 1e-6, a margin of 100; another agent (a
-      different seed's model.zip) is off by a factor 8-9 at the first step;
+      ``prefix_rtol`` = 1e-4 over the recorded prefix: the steps (at most 100) on which every
+      perturbed replay stayed within 1e-6, a margin of 100;
     - the mean cost agrees with the recorded one to ``cost_rtol``: 5e-6 (half a unit of the
-      sixth digit, relative) plus 10 times the run's measured relative spread of the mean
-      (5.0e-6 to 2.9e-5 over the runs); another agent's mean is off by 45-59 %.
+      sixth digit, relative) plus 10 times the run's measured relative spread of the mean.
 
     The test passes with MKL_CBWR=COMPATIBLE set (every run), and with
     OPENBLAS_CORETYPE=Sandybridge or ATEN_CPU_CAPABILITY=default (the tether runs).
@@ -142,8 +155,8 @@ def test_shipped_run_is_complete_and_reproduces_its_final_evaluation(run):
     required = {"command", "seed", "timesteps", "wall_s", "git_revision", "environment_wrappers"}
     assert required <= set(metadata)
     assert (run / "vecnormalize.pkl").exists()
-    timesteps, recorded = _last_evaluation(run)
-    assert timesteps == metadata["timesteps"]
+    timesteps, recorded = recorded_evaluation(run)
+    assert timesteps == metadata.get("selected", {}).get("timesteps", metadata["timesteps"])
     reference = _references()[_name(run)]
     env = _env(metadata)
     agent = load_agent(run)
@@ -161,10 +174,32 @@ def _best_runs():
     for run in RUNS:
         metadata = _metadata(run)
         key = (_variant(run), metadata["algo"], metadata["env_id"])
-        cost = _last_evaluation(run)[1]
+        cost = recorded_evaluation(run)[1]
         if key not in best or cost < best[key][1]:
             best[key] = (run, cost)
     return sorted(run for run, _ in best.values())
+
+
+@pytest.mark.parametrize(
+    "run",
+    [run for run in _best_runs() if _variant(run) == "state" and _metadata(run)["env_id"] == RIGID],
+    ids=_name,
+)
+def test_best_training_seed_beats_the_baseline_law_on_the_rigid_tether(run):
+    """Each algorithm's best seed against the feedback-linearised law on the same perturbed
+    starts, both stepped sample by sample (the agent holding its action as it was trained)."""
+    from agents.training import load_agent
+    from controllers.tether import FeedbackLinearisedRetrieval
+
+    metadata = _metadata(run)
+    env = make_env(RIGID, metadata["config"]["env_kwargs"])
+    seeds = metadata["eval_seeds"][:3]
+    agent = load_agent(run, on_samples=True)
+    agent_cost = np.mean([-rollout(env, agent, seed=s).episode_return for s in seeds])
+    baseline_cost = np.mean(
+        [-rollout(env, FeedbackLinearisedRetrieval(env), seed=s).episode_return for s in seeds]
+    )
+    assert agent_cost < baseline_cost
 
 
 @pytest.mark.parametrize("run", _best_runs(), ids=_name)

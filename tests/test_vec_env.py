@@ -207,3 +207,28 @@ def test_ppo_learns_on_the_adapter():
     assert model.num_timesteps == 2048
     lengths = [episode["l"] for episode in model.ep_info_buffer]
     assert len(lengths) >= 2048 // 50 - 8 and max(lengths) <= 50
+
+
+def test_the_reward_floor_raises_only_the_rewards_below_it():
+    from agents.vec_env import RewardFloor
+
+    class Lumps(gym.Env):
+        observation_space = gym.spaces.Box(-1.0, 1.0, (1,))
+        action_space = gym.spaces.Box(-1.0, 1.0, (1,))
+
+        def reset(self, *, seed=None, options=None):
+            self.t = 0
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            self.t += 1
+            reward = [-0.5, -250.0, -99.0][self.t % 3]
+            return np.zeros(1, np.float32), reward, self.t == 6, False, {}
+
+    floored = RewardFloor(DummyVecEnv([Lumps]), -100.0)
+    floored.reset()
+    seen = [floored.step(np.zeros((1, 1)))[1][0] for _ in range(6)]
+    assert seen == [-100.0, -99.0, -0.5, -100.0, -99.0, -0.5]
+    for bad in (0.0, 5.0, float("nan"), float("-inf")):
+        with pytest.raises(ValueError, match="reward_floor"):
+            RewardFloor(DummyVecEnv([Lumps]), bad)

@@ -169,6 +169,11 @@ def test_a_run_records_its_hold_and_the_benchmark_replays_it_on_every_sample(rep
     np.testing.assert_array_equal(
         result["trajectory"]["state"][samples], direct.info_array("state")
     )
+    # load_agent(on_samples=True) holds the action itself: the same trajectory on the raw env.
+    on_samples = rollout(
+        gym.make(RIGID, **env_kwargs), load_agent(spec.path, on_samples=True), seed=seed
+    )
+    assert -on_samples.episode_return == pytest.approx(record["cost"], rel=1e-13)
     # Without the hold, the same agent flies another trajectory.
     free = rollout(gym.make(RIGID, **env_kwargs), load_agent(spec.path), seed=seed)
     assert -free.episode_return != pytest.approx(record["cost"], rel=1e-9)

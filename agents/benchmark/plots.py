@@ -117,13 +117,19 @@ def plot_trajectories(results: Sequence[dict], path: str | Path) -> None:
     plt.close(fig)
 
 
+REFERENCE_LINES = {"rhc": ("receding horizon", "k", "--"), "baseline": ("baseline law", "0.5", ":")}
+"""Label, colour and line style of each reference cost in :func:`plot_learning_curves`."""
+
+
 def plot_learning_curves(
-    specs: Sequence[PolicySpec], rhc_costs: dict[str, float], path: str | Path
+    specs: Sequence[PolicySpec], reference_costs: dict[str, dict[str, float]], path: str | Path
 ) -> bool:
-    """Evaluation cost against training steps of every RL run (its ``evaluations.csv``), one
-    panel per environment, the receding-horizon cost on the same evaluation episodes
-    (``rhc_costs[env_id]``) as a horizontal line, each run's training wall time in its legend.
-    False if no run has a curve."""
+    """Evaluation cost against environment samples of every RL run (its ``evaluations.csv``):
+    one panel per environment (rows) and algorithm (columns), the receding-horizon controller's
+    and the baseline law's cost on the same evaluation episodes
+    (``reference_costs[env_id][kind]``, kinds ``"rhc"`` and ``"baseline"``) as horizontal
+    lines, each run's training wall time in its legend, a dot on the checkpoint a run ships
+    (selected on the tuning seeds). False if no run has a curve."""
     plt = _pyplot()
     curves = defaultdict(list)
     for spec in specs:
@@ -132,22 +138,42 @@ def plot_learning_curves(
         metadata = json.loads((Path(spec.path) / "metadata.json").read_text())
         with open(Path(spec.path) / "evaluations.csv") as handle:
             rows = list(csv.DictReader(handle))
-        steps = [int(r["timesteps"]) for r in rows]
+        # Runs trained before samples were counted acted on every sample.
+        samples = [int(r.get("samples") or r["timesteps"]) for r in rows]
         cost = [float(r["mean_cost"]) for r in rows]
-        curves[metadata["env_id"]].append((spec, steps, cost, float(metadata["wall_s"])))
+        key = (metadata["env_id"], spec.algo)
+        selected = metadata.get("selected")
+        mark = None if selected is None else (selected["samples"], selected["eval_cost"])
+        curves[key].append((spec, samples, cost, float(metadata["wall_s"]), mark))
     if not curves:
         return False
-    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 3.5), squeeze=False)
-    for ax, (env_id, runs) in zip(axes[0], curves.items(), strict=True):
-        for spec, steps, cost, wall in runs:
-            ax.plot(steps, cost, label=f"{spec.algo} seed {spec.train_seed} ({wall / 60:.1f} min)")
-        if env_id in rhc_costs and math.isfinite(rhc_costs[env_id]):
-            ax.axhline(rhc_costs[env_id], color="k", ls="--", label="receding horizon, same seeds")
-        ax.set_yscale("log")
-        ax.set_xlabel("training steps")
-        ax.set_ylabel("evaluation cost J")
-        ax.set_title(env_id.split("/")[-1], fontsize=9)
-        ax.legend(fontsize=7)
+    env_ids = list(dict.fromkeys(env_id for env_id, _ in curves))
+    algos = list(dict.fromkeys(algo for _, algo in curves))
+    fig, axes = plt.subplots(
+        len(env_ids),
+        len(algos),
+        figsize=(4.5 * len(algos), 3.2 * len(env_ids)),
+        squeeze=False,
+        sharey="row",
+    )
+    for row, env_id in enumerate(env_ids):
+        for col, algo in enumerate(algos):
+            ax = axes[row, col]
+            for spec, samples, cost, wall, mark in curves.get((env_id, algo), []):
+                (line,) = ax.plot(
+                    samples, cost, label=f"seed {spec.train_seed} ({wall / 60:.1f} min)"
+                )
+                if mark is not None:  # the shipped checkpoint, chosen on the tuning seeds
+                    ax.plot(*mark, "o", color=line.get_color(), ms=4)
+            for kind, value in reference_costs.get(env_id, {}).items():
+                if math.isfinite(value):
+                    label, color, style = REFERENCE_LINES[kind]
+                    ax.axhline(value, color=color, ls=style, label=f"{label} {value:.3g}")
+            ax.set_yscale("log")
+            ax.set_xlabel("environment samples")
+            ax.set_ylabel("evaluation cost")
+            ax.set_title(f"{env_id.split('/')[-1]}: {algo}", fontsize=9)
+            ax.legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -47,6 +47,7 @@ def summary_rows(summary: dict) -> list[dict]:
                         "latency_ms_median": s["latency_ms"]["median"],
                         "latency_ms_p95": s["latency_ms"]["p95"],
                         "latency_ms_max": s["latency_ms"]["max"],
+                        "decisions_per_episode": s["decisions_per_episode"],
                         "deadline_misses": s["deadline_misses"],
                         "solver_failures": s["solver_failures"],
                         "fallbacks": s["fallbacks"],
@@ -85,6 +86,7 @@ def markdown_table(summary: dict) -> str:
             "success",
             "lost / slack / neg. / clipped",
             *task_metrics.values(),
+            "decisions / episode",
             "latency ms med / p95 / max",
             "deadline misses",
             "failures / fallbacks",
@@ -112,6 +114,7 @@ def markdown_table(summary: dict) -> str:
                 f"{r['losses']} / {r['slack_steps']} / {r['negative_tension_requests']}"
                 f" / {r['clipped_actions']}",
                 *(_fmt(r[key]) for key in task_metrics),
+                f"{r['decisions_per_episode']:.0f}",
                 f"{_fmt(r['latency_ms_median'])} / {_fmt(r['latency_ms_p95'])} / "
                 f"{_fmt(r['latency_ms_max'])}",
                 str(r["deadline_misses"]),
@@ -122,10 +125,12 @@ def markdown_table(summary: dict) -> str:
         for name, entry in summary["envs"][env_id]["policies"].items():
             # "<algo>+filter" is an "rl" policy behind the filter: the same training.
             if "training" in entry and not name.endswith("+filter"):
-                steps, wall = entry["training"]["timesteps"], entry["training"]["wall_s"]
+                training = entry["training"]
+                steps, wall = training["timesteps"], training["wall_s"]
                 lines.append(
                     f"- {name} training cost: {len(steps)} seeds, {np.mean(steps):,.0f} "
-                    f"environment steps and {np.mean(wall) / 60:.1f} min wall time per seed"
+                    f"decisions ({np.mean(training['samples']):,.0f} environment samples) and "
+                    f"{np.mean(wall) / 60:.1f} min wall time per seed"
                 )
         lines.append("")
     return "\n".join(lines)
@@ -178,10 +183,10 @@ def headline_rows(summary: dict) -> dict[str, str]:
         best = min(rl, key=lambda n: rl[n]["cost"]["mean"], default=None)
         training = "–"
         if best is not None and "training" in rl[best]:
-            steps, wall = rl[best]["training"]["timesteps"], rl[best]["training"]["wall_s"]
+            samples, wall = rl[best]["training"]["samples"], rl[best]["training"]["wall_s"]
             training = (
-                f"{int(np.median(steps)):,} steps, {np.median(wall) / 60:.1f} min "
-                f"(median of {len(steps)} seeds)"
+                f"{int(np.median(samples)):,} samples, {np.median(wall) / 60:.1f} min "
+                f"(median of {len(samples)} seeds)"
             )
         rows[env_id] = (
             f"| {env_id.split('/')[-1]} | {scenario} | {cell(by_kind.get('rhc'))} | "

@@ -41,9 +41,9 @@ REPRODUCED_WRAPPERS = (
 )
 
 
-def _recorded_wrappers(path: str | Path) -> list[tuple[str, dict]]:
-    """(dotted name, kwargs) of the environment-side wrappers recorded by the run at ``path``;
-    ValueError for one the benchmark cannot reproduce (:data:`REPRODUCED_WRAPPERS`)."""
+def _check_recorded_wrappers(path: str | Path) -> None:
+    """ValueError if the run at ``path`` recorded an environment-side wrapper the benchmark
+    cannot reproduce (:data:`REPRODUCED_WRAPPERS`)."""
     from agents.policy import resolve_run
     from agents.training import _wrapper_specs
 
@@ -55,20 +55,15 @@ def _recorded_wrappers(path: str | Path) -> list[tuple[str, dict]]:
             f"the run {path} was trained behind {unknown}, which the benchmark does not "
             f"reproduce (it reproduces {list(REPRODUCED_WRAPPERS)})"
         )
-    return recorded
 
 
 def _load_rl_policy(path: str | Path) -> Any:
     """The agent of the run at ``path`` as a policy on the environment's own samples: its
     recorded action repeats held on the policy side."""
     from agents.policy import load_agent
-    from agents.wrappers import HeldAction
 
-    policy = load_agent(path)
-    for name, kwargs in _recorded_wrappers(path):
-        if name == "agents.wrappers.ActionRepeat":
-            policy = HeldAction(policy, kwargs["repeat"])
-    return policy
+    _check_recorded_wrappers(path)
+    return load_agent(path, on_samples=True)
 
 
 def decision_latencies(policy: TimedPolicy) -> np.ndarray:
@@ -126,9 +121,11 @@ def run_episode(task: EpisodeTask) -> dict:
         ``lost`` (the episode ended in a failure: :func:`~tether_env.envs.episode_end.
         ended_in_loss`) and ``termination_reason``, the family's task metrics, the latency of
         ``predict`` per decision ``latency_ms_median`` / ``_p95`` / ``_max``,
+        ``decisions`` (the calls in which the policy decided, not held, its action),
         ``deadline_misses`` (latency > the control period in wall seconds), ``solver_failures``,
-        ``fallbacks``, ``train_timesteps`` and ``train_wall_s`` (an RL run's training cost
-        from its metadata.json; 0 otherwise), ``oracle_cost`` (NaN unless computed, or if the
+        ``fallbacks``, ``train_timesteps``, ``train_samples`` and ``train_wall_s`` (an RL
+        run's training cost from its metadata.json: decisions, environment samples, wall
+        seconds; 0 otherwise), ``oracle_cost`` (NaN unless computed, or if the
         oracle failed: ``oracle_failed``) and ``wall_s``);
         ``"latency_ms"``: every decision's latency; ``"trajectory"`` (if asked): the family's
         (tether: times, states and applied tensions; F-15: times, states and commands).
@@ -164,6 +161,7 @@ def run_episode(task: EpisodeTask) -> dict:
         "latency_ms_median": latency["median"],
         "latency_ms_p95": latency["p95"],
         "latency_ms_max": latency["max"],
+        "decisions": int(latency_ms.size),
         "deadline_misses": int(np.sum(latency_ms > 1e3 * family.control_period_s(env))),
         "solver_failures": diagnostics.solver_failures,
         "fallbacks": diagnostics.fallbacks,
@@ -173,9 +171,11 @@ def run_episode(task: EpisodeTask) -> dict:
     if task.policy.path is not None:
         metadata = json.loads((Path(task.policy.path) / "metadata.json").read_text())
         record["train_timesteps"] = int(metadata["timesteps"])
+        # Runs trained before samples were counted acted on every sample.
+        record["train_samples"] = int(metadata.get("samples", metadata["timesteps"]))
         record["train_wall_s"] = float(metadata["wall_s"])
     else:
-        record["train_timesteps"], record["train_wall_s"] = 0, 0.0
+        record["train_timesteps"], record["train_samples"], record["train_wall_s"] = 0, 0, 0.0
     if task.oracle and family.oracle is not None:
         record["oracle_cost"], solved = family.oracle(env, episode)
         record["oracle_failed"] = not solved

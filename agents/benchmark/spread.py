@@ -16,7 +16,6 @@ training: :func:`agent_evaluation`) and the benchmark's episodes (:func:`benchma
 built with :mod:`agents.benchmark`). ``scripts/replay_spread.py`` writes the report.
 """
 
-import csv
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -315,10 +314,11 @@ def measure_spread(
 
 # ---- what is replayed --------------------------------------------------------------------------
 def recorded_cost(run: str | Path) -> float:
-    """The mean evaluation cost a shipped run recorded at the end of training (the last row of
-    its evaluations.csv)."""
-    with open(Path(run) / "evaluations.csv") as handle:
-        return float(list(csv.DictReader(handle))[-1]["mean_cost"])
+    """The mean evaluation cost a shipped run recorded for its agent
+    (:func:`agents.policy.recorded_evaluation`)."""
+    from agents.policy import recorded_evaluation
+
+    return recorded_evaluation(run)[1]
 
 
 def agent_evaluation(run: str | Path, seeds: Sequence[int] | None = None) -> Evaluation:

@@ -77,6 +77,7 @@ def _policy_summary(results: list[dict], references: dict, rng) -> dict:
             "losses": int(sum(r["lost"] for r in records)),
         },
         "latency_ms": latency_summary(latency),
+        "decisions_per_episode": float(np.mean([r["decisions"] for r in records])),
         "deadline_misses": int(sum(r["deadline_misses"] for r in records)),
         "solver_failures": int(sum(r["solver_failures"] for r in records)),
         "fallbacks": int(sum(r["fallbacks"] for r in records)),
@@ -88,6 +89,7 @@ def _policy_summary(results: list[dict], references: dict, rng) -> dict:
         first_of_seed = [rs[0] for rs in by_seed.values()]
         summary["training"] = {
             "timesteps": [r["train_timesteps"] for r in first_of_seed],
+            "samples": [r["train_samples"] for r in first_of_seed],
             "wall_s": [r["train_wall_s"] for r in first_of_seed],
         }
     for key, reference in references.items():

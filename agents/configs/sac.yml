@@ -1,49 +1,69 @@
-# SAC hyperparameters keyed by environment id (rl-zoo layout); see ppo.yml for the keys.
-# Four environments feed one replay buffer: with train_freq 1 and gradient_steps 1 that is one
-# gradient step per four transitions, a quarter of the gradient cost per sample, which is
-# what lets three seeds per env train in minutes on two cores.
+# SAC hyperparameters keyed by environment id (rl-zoo layout); see ppo.yml for the keys, the
+# decision rate (ActionRepeat), the discount and the episode end, which SAC shares.
+#
+# Where the values come from (rl-baselines3-zoo hyperparams/sac.yml, its pybullet defaults, and
+# the search on training seeds, agents/configs/search/sac_*.md):
+# - learning rate 7.3e-4, tau 0.02, learning_starts 10,000, batch 256, buffer 300,000, automatic
+#   entropy weight, gSDE with log_std_init -3: rl-zoo's pybullet entries.
+# - The search (agents/configs/search/sac_*.md, before the reward floor): no variant learned the
+#   retrieval in 60k decisions. All settled on paying the tether out, which ends the episode
+#   within ~8 decisions at a cost of 130-140 (holding the tension costs 61): automatic or fixed
+#   entropy weight, with or without gSDE, random or policy warm-up.
+# - reward_floor -100 (-1,000 on the F-15) and the checkpoint selection: as in ppo.yml.
+# - gamma 0.99 rather than rl-zoo's 0.98: the horizon matched to the 126-decision episode.
+# - Update-to-data ratio 1/4 (4 environments, one gradient step per vector step) and [64, 64]
+#   networks instead of rl-zoo's 1 and [400, 300]: one gradient step of [400, 300] costs 38 ms on
+#   one core of this machine (64x64: 15 ms), so rl-zoo's recipe would take 1 h per 100k decisions.
 tether_env/RigidTetherRetrieval-v0:
-  n_timesteps: 200000
+  n_timesteps: 40000
   n_envs: 4
   policy: MlpPolicy
   scenario: perturbed
   wrappers:
+    - agents.wrappers.ActionRepeat: {repeat: 10}
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
   normalize: {norm_obs: true, norm_reward: false}
-  learning_rate: 0.0003
+  reward_floor: -100.0
+  learning_rate: 0.00073
   buffer_size: 300000
-  learning_starts: 5000
+  learning_starts: 10000
   batch_size: 256
-  gamma: 0.999
-  tau: 0.005
+  gamma: 0.99
+  tau: 0.02
   train_freq: 1
   gradient_steps: 1
-  policy_kwargs: {net_arch: [64, 64]}
+  ent_coef: auto
+  use_sde: true
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -3}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  n_timesteps: 100000
+  n_timesteps: 25000
   n_envs: 4
   policy: MlpPolicy
   scenario: perturbed
   wrappers:
+    - agents.wrappers.ActionRepeat: {repeat: 10}
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
   normalize: {norm_obs: true, norm_reward: false}
-  learning_rate: 0.0003
+  reward_floor: -100.0
+  learning_rate: 0.00073
   buffer_size: 300000
-  learning_starts: 5000
+  learning_starts: 10000
   batch_size: 256
-  gamma: 0.999
-  tau: 0.005
-  policy_kwargs: {net_arch: [64, 64]}
+  gamma: 0.99
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+  use_sde: true
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -3}
 
 tether_env/F15Fault-v0:
-  # Trained on the hard-over fault (left stabilator to +5 deg at U[8, 12] s, 30 s episodes), the
-  # harder of the benchmark's two scenarios. The observation is the privileged 20-component
-  # layout of the filter's estimate (true flight state in Euler coordinates, true k and b of
-  # both stabilator halves), so that the same agent also runs behind the SR-UKF ("rl+filter").
-  n_timesteps: 50000
+  # The hard-over scenario and the privileged observation of ppo.yml's F-15 entry. Few random
+  # warm-up decisions (uniformly random surfaces lose the aircraft within seconds).
+  n_timesteps: 10000
   n_envs: 4
   policy: MlpPolicy
   scenario: hard_over
@@ -51,16 +71,19 @@ tether_env/F15Fault-v0:
     observation: state
   wrappers:
     - controllers.f15.PrivilegedObservation
+    - agents.wrappers.ActionRepeat: {repeat: 5}
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: trim}
   normalize: {norm_obs: true, norm_reward: false}
-  # Small initial entropy weight and few random warm-up steps, for the same reason as PPO's small
-  # log-std (see ppo.yml): uniformly random surfaces lose the aircraft within seconds.
-  learning_rate: 0.0003
+  reward_floor: -1000.0
+  learning_rate: 0.00073
   buffer_size: 300000
-  learning_starts: 1000
+  learning_starts: 2000
   batch_size: 256
-  gamma: 0.995
-  ent_coef: auto_0.01
-  tau: 0.005
-  policy_kwargs: {net_arch: [64, 64]}
+  gamma: 0.99
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+  use_sde: true
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -3}

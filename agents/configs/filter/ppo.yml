@@ -1,13 +1,12 @@
 # PPO trained on the square-root UKF's estimates: the measurement-observation tether envs with
 # agents.wrappers.FilteredObservation in front of the agent (the same filter as the benchmark's
-# "+filter" policies, controllers.tether.estimation.tether_filter_factory). Otherwise the
-# hyperparameters of ../ppo.yml. Each seed starts from the state-trained agent of the same seed
-# (init_from) and trains on estimates for ~200k (rigid) / ~100k (flexible) more steps: from
-# scratch, 400k steps on estimates left seed 0 at the tumbling cost (151 on the evaluation seeds;
-# the state-trained seeds stood at 86-119 at 400k and needed ~1M). n_timesteps is the total, the
-# state-trained steps included.
+# "+filter" policies, controllers.tether.estimation.tether_filter_factory; the filter sees every
+# sample, the agent decides every 10th). Otherwise the hyperparameters of ../ppo.yml. Each seed
+# starts from the state-trained agent of the same seed (init_from, its selected checkpoint) and
+# trains on estimates for n_timesteps more decisions; the training cost reported includes the
+# state-trained run.
 tether_env/RigidTetherRetrieval-v0:
-  n_timesteps: 1200000
+  n_timesteps: 30000
   init_from: agents/pretrained/ppo/tether_env_RigidTetherRetrieval-v0/seed{seed}
   n_envs: 8
   policy: MlpPolicy
@@ -16,37 +15,48 @@ tether_env/RigidTetherRetrieval-v0:
     observation: measurement
   wrappers:
     - agents.wrappers.FilteredObservation
+    - agents.wrappers.ActionRepeat: {repeat: 10}
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
   normalize: {norm_obs: true, norm_reward: false}
-  n_steps: 1024
-  batch_size: 256
+  reward_floor: -100.0
+  n_steps: 256
+  batch_size: 64
   n_epochs: 10
-  gamma: 0.999
-  gae_lambda: 0.98
+  gamma: 0.99
+  gae_lambda: 0.95
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
+  target_kl: 0.02
+  use_sde: true
+  sde_sample_freq: 4
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -2}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  n_timesteps: 600000
+  n_timesteps: 20000
   init_from: agents/pretrained/ppo/tether_env_FlexibleTetherRetrieval-v0/seed{seed}
-  n_envs: 4
+  n_envs: 8
   policy: MlpPolicy
   scenario: perturbed
   env_kwargs:
     observation: measurement
   wrappers:
     - agents.wrappers.FilteredObservation
+    - agents.wrappers.ActionRepeat: {repeat: 10}
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
   normalize: {norm_obs: true, norm_reward: false}
-  n_steps: 1024
-  batch_size: 256
+  reward_floor: -100.0
+  n_steps: 256
+  batch_size: 64
   n_epochs: 10
-  gamma: 0.999
-  gae_lambda: 0.98
+  gamma: 0.99
+  gae_lambda: 0.95
   learning_rate: 0.0003
+  clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
+  target_kl: 0.02
+  use_sde: true
+  sde_sample_freq: 4
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -2}

@@ -1,0 +1,60 @@
+# Variants compared by scripts/search.py on a training seed (scored on the tuning seeds, never
+# on the evaluation seeds): environment id -> algorithm -> variant -> keys replacing those of
+# the algorithm's entry in agents/configs/<algo>.yml ({} would be that entry unchanged).
+#
+# The variants are written relative to the shipped entries. Every variant here ran before the
+# reward floor (agents.vec_env.RewardFloor) was added: it came from the runs' training logs
+# (PPO's value loss at 5e7 on training episodes costing 2e4), so each variant lists
+# `reward_floor: null`; the shipped runs' learning curves are the test of the floor.
+tether_env/RigidTetherRetrieval-v0:
+  ppo:
+    without_floor:
+      reward_floor: null
+    batch_256:
+      reward_floor: null
+      batch_size: 256
+    batch_256_no_target_kl:
+      reward_floor: null
+      batch_size: 256
+      target_kl: null
+    independent_noise:
+      reward_floor: null
+      batch_size: 256
+      target_kl: null
+      use_sde: false
+      policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
+    norm_reward:
+      reward_floor: null
+      batch_size: 256
+      normalize: {norm_obs: true, norm_reward: true}
+  sac:
+    without_floor:
+      reward_floor: null
+    without_floor_no_gsde:
+      reward_floor: null
+      use_sde: false
+      policy_kwargs: {net_arch: [64, 64]}
+    without_floor_fixed_entropy:
+      reward_floor: null
+      ent_coef: 0.001
+    without_floor_policy_warm_up:
+      reward_floor: null
+      use_sde_at_warmup: true
+  td3:
+    without_floor:
+      reward_floor: null
+    without_floor_noise_0.2:
+      reward_floor: null
+      action_noise_std: 0.2
+    without_floor_short_warm_up:
+      reward_floor: null
+      learning_starts: 1000
+tether_env/F15Fault-v0:
+  ppo:
+    without_floor_batch_256:
+      reward_floor: null
+      batch_size: 256
+    norm_reward:
+      reward_floor: null
+      batch_size: 256
+      normalize: {norm_obs: true, norm_reward: true}

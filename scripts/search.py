@@ -1,0 +1,153 @@
+"""A small hyperparameter search on training seeds, its results written beside the configs.
+
+Each variant of ``agents/configs/search.yml`` (keyed by environment id, then algorithm, then
+variant name) is the algorithm's entry in ``agents/configs/<algo>.yml`` with the variant's keys
+replaced. Every variant trains on the search's training seed(s) (default 100, disjoint from the
+shipped agents' seeds 0-4) and is scored on agents.training.TUNING_SEEDS, starts drawn from the
+training distribution and disjoint from the evaluation seeds the benchmark reports: the
+evaluation seeds never choose a hyperparameter. Writes
+``agents/configs/search/<algo>_<env>.csv`` (one row per variant and evaluation) and a markdown
+summary ``.md`` (final and best cost per variant, decisions, samples, wall time).
+
+    python scripts/search.py --algo sac --env tether_env/RigidTetherRetrieval-v0
+    python scripts/search.py --algo td3 --env tether_env/RigidTetherRetrieval-v0 --timesteps 60000
+    python scripts/search.py --algo td3 --env tether_env/RigidTetherRetrieval-v0 --report-only
+
+A variant whose run already exists resumes (to the config's or --timesteps' decisions);
+--report-only rewrites the pages from the runs as they stand, training nothing.
+"""
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import yaml
+
+from agents.cli import positive
+from controllers.threads import pin_single_thread
+
+SEARCH_FILE = Path(__file__).resolve().parents[1] / "agents" / "configs" / "search.yml"
+
+
+def variant_configs(algo: str, env_id: str, search_file: Path, base_file: Path) -> dict:
+    """``{variant: config entry}``: the base entry with each variant's keys replaced."""
+    variants = (yaml.safe_load(search_file.read_text()) or {}).get(env_id, {}).get(algo)
+    if not variants:
+        raise SystemExit(f"{search_file} has no variants for {algo} on {env_id}")
+    base = yaml.safe_load(base_file.read_text())[env_id]
+    return {name: {**base, **(overrides or {})} for name, overrides in variants.items()}
+
+
+def _rows(run: Path, variant: str) -> list[dict]:
+    with open(run / "evaluations.csv") as handle:
+        return [{"variant": variant, **row} for row in csv.DictReader(handle)]
+
+
+def summary_markdown(algo, env_id, rows, variants, seeds) -> str:
+    """The body of the search's results page: one line per variant and training seed."""
+    lines = [
+        f"Training seed(s) {seeds}, scored on the tuning seeds (agents.training.TUNING_SEEDS),",
+        "never on the evaluation seeds. Each variant is the shipped entry of",
+        f"`agents/configs/{algo}.yml` with the listed keys replaced; the variants train with",
+        f"`python scripts/search.py --algo {algo} --env {env_id}` (a run that exists resumes),",
+        "and a run stopped before its budget shows fewer decisions. Wall times depend on what",
+        "else shared the machine's cores.",
+        "",
+        "| variant | seed | changes from the shipped config | decisions | samples | wall min "
+        "| final cost | best cost |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for (variant, seed), group in rows.items():
+        changes = json.dumps(variants[variant]) if variants[variant] else "(none)"
+        final = group[-1]
+        best = min(float(row["mean_cost"]) for row in group)
+        lines.append(
+            f"| {variant} | {seed} | `{changes}` | {int(final['timesteps']):,} | "
+            f"{int(final.get('samples') or 0):,} | {float(final['wall_s']) / 60:.1f} | "
+            f"{float(final['mean_cost']):.4g} | {best:.4g} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    from agents.training import ALGORITHMS, CONFIG_DIR, TUNING_SEEDS
+
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--algo", choices=ALGORITHMS, required=True)
+    parser.add_argument("--env", required=True, help="environment id")
+    parser.add_argument("--seed", type=int, nargs="+", default=[100], help="training seed(s)")
+    parser.add_argument("--timesteps", type=positive(int), help="decisions per variant")
+    parser.add_argument("--eval-freq", type=positive(int), default=10_000)
+    parser.add_argument(
+        "--tuning-episodes", type=positive(int), default=5, help="tuning seeds scored"
+    )
+    parser.add_argument("--search-file", default=str(SEARCH_FILE))
+    parser.add_argument(
+        "--base-config", help="the algorithm's configs (default agents/configs/ALGO.yml)"
+    )
+    parser.add_argument("--runs", default="runs/search", help="parent of the runs")
+    parser.add_argument(
+        "--out", default=str(CONFIG_DIR / "search"), help="directory of the result pages"
+    )
+    parser.add_argument("--workers", type=positive(int), default=2)
+    parser.add_argument(
+        "--report-only", action="store_true", help="write the pages from the existing runs"
+    )
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    _limit = pin_single_thread(torch_too=True)
+    from agents.benchmark import TrainingJob, train_runs
+    from agents.benchmark.pages import command_line, write_page
+
+    variants_raw = yaml.safe_load(Path(args.search_file).read_text())[args.env][args.algo]
+    base_config = Path(args.base_config or CONFIG_DIR / f"{args.algo}.yml")
+    configs = variant_configs(args.algo, args.env, Path(args.search_file), base_config)
+    slug = f"{args.algo}_{args.env.replace('/', '_')}"
+    jobs, keys = [], []
+    for name, entry in configs.items():
+        run_parent = Path(args.runs) / slug / name
+        run_parent.mkdir(parents=True, exist_ok=True)
+        config_path = run_parent / "config.yml"
+        config_path.write_text(yaml.safe_dump({args.env: entry}, sort_keys=False))
+        for seed in args.seed:
+            jobs.append(
+                TrainingJob(
+                    args.algo,
+                    args.env,
+                    seed,
+                    str(run_parent / f"seed{seed}"),
+                    args.timesteps,
+                    str(config_path),
+                    args.eval_freq,
+                    TUNING_SEEDS[: args.tuning_episodes],
+                )
+            )
+            keys.append((name, seed))
+    if args.report_only:
+        missing = [
+            job.out_dir for job in jobs if not (Path(job.out_dir) / "evaluations.csv").exists()
+        ]
+        if missing:
+            raise SystemExit(f"--report-only: no evaluations.csv in {missing}")
+    else:
+        train_runs(jobs, backend="local", workers=args.workers, progress=not args.no_progress)
+    rows = {key: _rows(Path(job.out_dir), key[0]) for key, job in zip(keys, jobs, strict=True)}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / f"{slug}.csv", "w", newline="") as handle:
+        fields = ["variant", "seed", "timesteps", "samples", "wall_s", "mean_cost", "std_cost"]
+        writer = csv.DictWriter(handle, fields, extrasaction="ignore")
+        writer.writeheader()
+        for (_, seed), group in rows.items():
+            writer.writerows({**row, "seed": seed} for row in group)
+    body = summary_markdown(args.algo, args.env, rows, variants_raw, args.seed)
+    title = f"Hyperparameter search: {args.algo} on {args.env}"
+    page = write_page(out / f"{slug}.md", title, body, command_line(__file__, argv))
+    print(page.read_text())
+
+
+if __name__ == "__main__":
+    main()

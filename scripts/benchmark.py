@@ -56,7 +56,10 @@ def _reference_costs_on_training_seeds(rl_specs, policies, bench, **backend_opti
     for spec in rl_specs:
         metadata = json.loads((Path(spec.path) / "metadata.json").read_text())
         seeds[metadata["env_id"]].update(metadata["eval_seeds"])
-        training_kwargs.setdefault(metadata["env_id"], metadata["config"]["env_kwargs"])
+        # Each kind picks its own observation (the state, or the measurements behind the
+        # filter): only the training episode's start and fault are kept.
+        kwargs = {k: v for k, v in metadata["config"]["env_kwargs"].items() if k != "observation"}
+        training_kwargs.setdefault(metadata["env_id"], kwargs)
     costs = defaultdict(dict)
     for env, env_seeds in seeds.items():
         scenario = bench.Scenario("training", training_kwargs[env])

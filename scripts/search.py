@@ -76,15 +76,23 @@ def main(argv=None):
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--algo", choices=ALGORITHMS, required=True)
+    parser.add_argument("--algo", choices=ALGORITHMS, required=True, help="the algorithm searched")
     parser.add_argument("--env", required=True, help="environment id")
-    parser.add_argument("--seed", type=int, nargs="+", default=[100], help="training seed(s)")
-    parser.add_argument("--timesteps", type=positive(int), help="decisions per variant")
-    parser.add_argument("--eval-freq", type=positive(int), default=10_000)
+    parser.add_argument(
+        "--seed", type=int, nargs="+", default=[100], help="training seed(s) (default: 100)"
+    )
+    parser.add_argument(
+        "--timesteps", type=positive(int), help="decisions per variant (default: the config's)"
+    )
+    parser.add_argument(
+        "--eval-freq", type=positive(int), default=10_000, help="decisions between evaluations"
+    )
     parser.add_argument(
         "--tuning-episodes", type=positive(int), default=5, help="tuning seeds scored"
     )
-    parser.add_argument("--search-file", default=str(SEARCH_FILE))
+    parser.add_argument(
+        "--search-file", default=str(SEARCH_FILE), help="the variants (default: %(default)s)"
+    )
     parser.add_argument(
         "--base-config", help="the algorithm's configs (default agents/configs/ALGO.yml)"
     )
@@ -92,11 +100,13 @@ def main(argv=None):
     parser.add_argument(
         "--out", default=str(CONFIG_DIR / "search"), help="directory of the result pages"
     )
-    parser.add_argument("--workers", type=positive(int), default=2)
+    parser.add_argument(
+        "--workers", type=positive(int), default=2, help="parallel runs (local pool, <= 2)"
+    )
     parser.add_argument(
         "--report-only", action="store_true", help="write the pages from the existing runs"
     )
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     _limit = pin_single_thread(torch_too=True)
     from agents.benchmark import TrainingJob, train_runs

@@ -170,7 +170,13 @@ def run_episode(task: EpisodeTask) -> dict:
     }
     if task.policy.path is not None:
         metadata = json.loads((Path(task.policy.path) / "metadata.json").read_text())
-        record["train_timesteps"] = int(metadata["timesteps"])
+        # A run continued from another (init_from) counts the source's decisions after the
+        # checkpoint it started from too: every decision trained, not the agent's step counter.
+        source = metadata.get("init_from", {})
+        extra = source.get("timesteps", 0) - source.get(
+            "agent_timesteps", source.get("timesteps", 0)
+        )
+        record["train_timesteps"] = int(metadata["timesteps"]) + int(extra)
         # Runs trained before samples were counted acted on every sample.
         record["train_samples"] = int(metadata.get("samples", metadata["timesteps"]))
         record["train_wall_s"] = float(metadata["wall_s"])

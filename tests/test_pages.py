@@ -42,8 +42,20 @@ def test_headline_rows_pick_the_best_rl_policy_and_keep_other_environments():
                 "policies": {
                     "rhc": _entry("rhc", 8.5, 8.0, 9.0),
                     "baseline": _entry("baseline", 10.0, 9.0, 11.0),
-                    "ppo": _entry("rl", 12.0, 11.0, 13.0, {"timesteps": [100], "wall_s": [60]}),
-                    "sac": _entry("rl", 90.0, 80.0, 99.0, {"timesteps": [200], "wall_s": [120]}),
+                    "ppo": _entry(
+                        "rl",
+                        12.0,
+                        11.0,
+                        13.0,
+                        {"timesteps": [100], "samples": [1000], "wall_s": [60]},
+                    ),
+                    "sac": _entry(
+                        "rl",
+                        90.0,
+                        80.0,
+                        99.0,
+                        {"timesteps": [200], "samples": [2000], "wall_s": [120]},
+                    ),
                 }
             }
         }
@@ -55,7 +67,7 @@ def test_headline_rows_pick_the_best_rl_policy_and_keep_other_environments():
     assert len(table) == 4 and "old" not in table[3]
     assert "| ppo 12 [11, 13] |" in table[3] and "sac" not in table[3]
     assert "| 8.5 [8, 9] |" in table[3] and "| 10 [9, 11] |" in table[3]
-    assert "100 steps, 1.0 min" in table[3]
+    assert "1,000 samples, 1.0 min" in table[3]
 
 
 def test_a_script_writes_what_it_printed_as_its_results_page(tmp_path, capsys):

@@ -21,7 +21,6 @@ from agents.benchmark import PRETRAINED_DIR
 from agents.policy import recorded_evaluation
 from agents.training import ALGORITHMS, make_env
 from controllers.evaluation import rollout
-from tether_env.envs.episode_end import ended_in_loss
 
 RIGID = "tether_env/RigidTetherRetrieval-v0"
 FLEXIBLE = "tether_env/FlexibleTetherRetrieval-v0"
@@ -54,24 +53,6 @@ class RandomPolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         return self.space.sample(), state
-
-
-def _costs_as_evaluated(episode, env) -> np.ndarray:
-    """The episode's per-step costs as the environment charged them when the shipped runs were
-    evaluated.
-
-    Since then a loss of the tether also charges the remaining time's state cost
-    (:meth:`tether_env.envs.retrieval_task.RetrievalTask.ending_costs`); the recorded figures
-    charged a loss its step's cost plus the flat ``termination_penalty`` (the penalty alone for
-    a diverged state). The trajectory, which is what the replay checks, determines both
-    charges, so the old one is rebuilt from it; the F-15's charges have not changed.
-    """
-    costs = -np.asarray(episode.rewards, dtype=float)
-    last, task = episode.infos[-1], env.unwrapped
-    if hasattr(task, "termination_penalty") and ended_in_loss(last):
-        step_cost = last["step_cost"]
-        costs[-1] = task.termination_penalty + (0.0 if np.isnan(step_cost) else step_cost)
-    return costs
 
 
 def _env(metadata: dict) -> gym.Env:
@@ -167,9 +148,9 @@ def test_shipped_run_is_complete_and_reproduces_its_final_evaluation(run):
     episodes = {seed: rollout(env, agent, seed=seed) for seed in metadata["eval_seeds"]}
     prefix = np.asarray(reference["step_costs"])
     assert len(prefix) >= 1
-    replayed = _costs_as_evaluated(episodes[reference["eval_seed"]], env)[: len(prefix)]
+    replayed = -np.asarray(episodes[reference["eval_seed"]].rewards)[: len(prefix)]
     np.testing.assert_allclose(replayed, prefix, rtol=reference["prefix_rtol"], atol=0)
-    mean = np.mean([_costs_as_evaluated(episode, env).sum() for episode in episodes.values()])
+    mean = np.mean([-episode.episode_return for episode in episodes.values()])
     assert mean == pytest.approx(recorded, rel=reference["cost_rtol"])
 
 

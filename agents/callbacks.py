@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from agents.policy import SELECTED_DIR, AgentPolicy, ship_selected
+from agents.policy import SELECTED_DIR, AgentPolicy
 
 __all__ = ["EvaluateAndCheckpoint", "RunRecorder"]
 
@@ -122,10 +122,6 @@ class RunRecorder:
         _atomic_save(lambda p: self.model.save(p), directory / "model.zip")
         if self.vec_normalize is not None:
             _atomic_save(lambda p: self.vec_normalize.save(str(p)), directory / "vecnormalize.pkl")
-
-    def ship_selected(self) -> None:
-        """End of training: the selected checkpoint becomes the run's agent."""
-        ship_selected(self.out)
 
     def checkpoint(self) -> None:
         """Save the model, the normalisation, the replay buffer and the metadata."""

@@ -24,6 +24,7 @@ from agents.wrappers import HeldAction, centered_action, time_feature
 __all__ = [
     "PRETRAINED_DIR",
     "AgentPolicy",
+    "action_repeats",
     "load_agent",
     "pretrained_runs",
     "recorded_evaluation",
@@ -202,7 +203,16 @@ def load_agent(path: str | Path, *, on_samples: bool = False):
         metadata.get("action_center"),
     )
     if on_samples:
-        for wrapper in metadata.get("environment_wrappers", []):
-            if isinstance(wrapper, dict) and "agents.wrappers.ActionRepeat" in wrapper:
-                policy = HeldAction(policy, wrapper["agents.wrappers.ActionRepeat"]["repeat"])
+        for repeat in action_repeats(metadata):
+            policy = HeldAction(policy, repeat)
     return policy
+
+
+def action_repeats(metadata: dict) -> list[int]:
+    """The holds (samples per decision) of a run's recorded
+    :class:`agents.wrappers.ActionRepeat` wrappers, outermost last; empty without one."""
+    return [
+        wrapper["agents.wrappers.ActionRepeat"]["repeat"]
+        for wrapper in metadata.get("environment_wrappers", [])
+        if isinstance(wrapper, dict) and "agents.wrappers.ActionRepeat" in wrapper
+    ]

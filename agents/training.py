@@ -37,7 +37,7 @@ import numpy as np
 import yaml
 
 import tether_env  # noqa: F401  (registers the environments)
-from agents.policy import AgentPolicy, load_agent, restore_last_checkpoint
+from agents.policy import AgentPolicy, load_agent, restore_last_checkpoint, ship_selected
 from agents.wrappers import AGENT_SIDE_WRAPPERS, CenteredAction, TimeFeature
 from tether_env.scenarios import scenario
 
@@ -199,6 +199,37 @@ def _source_run(config: AgentConfig, out: Path, seed: int) -> Path | None:
     return source
 
 
+#: Hyperparameters that only steer the optimisation (not the networks' shapes), which a run
+#: started from another (``init_from``) takes from its own config.
+_TRAINING_KEYS = (
+    "learning_rate",
+    "clip_range",
+    "target_kl",
+    "ent_coef",
+    "n_epochs",
+    "batch_size",
+    "gamma",
+    "gae_lambda",
+)
+
+
+def linear_schedules(hyperparameters: dict) -> dict:
+    """``hyperparameters`` with every ``"lin_<value>"`` string (rl-zoo's notation, e.g.
+    ``learning_rate: lin_3e-4``) replaced by SB3's schedule falling linearly from ``value`` at
+    the start of training to 0 at its end."""
+    from stable_baselines3.common.utils import LinearSchedule
+
+    schedules = {}
+    for key, value in hyperparameters.items():
+        if isinstance(value, str) and value.startswith("lin_"):
+            try:
+                start = float(value.removeprefix("lin_"))
+            except ValueError:
+                raise ValueError(f"{key}: {value!r} is not lin_<number>") from None
+            schedules[key] = LinearSchedule(start, 0.0, 1.0)
+    return {**hyperparameters, **schedules}
+
+
 def _model(config: AgentConfig, venv, seed: int, out: Path, source: Path | None):
     """A new SB3 model on ``venv``, or the one of ``source`` (with its replay buffer when
     resuming)."""
@@ -209,19 +240,23 @@ def _model(config: AgentConfig, venv, seed: int, out: Path, source: Path | None)
     if source is not None:
         # The observation space's bounds may differ from the source's (estimates instead of
         # states, same shape); the network only depends on the shape.
+        custom_objects = {
+            "observation_space": venv.observation_space,
+            "tensorboard_log": str(out / "tb"),
+        }
+        if source != out:
+            # A run started from another trains with its own config's optimisation settings,
+            # not the source's (a lin_ schedule saved with the source would go on from where
+            # the source's decay ended).
+            hyper = linear_schedules(config.hyperparameters)
+            custom_objects |= {key: hyper[key] for key in _TRAINING_KEYS if key in hyper}
         model = algorithm.load(
-            source / "model.zip",
-            env=venv,
-            device="cpu",
-            custom_objects={
-                "observation_space": venv.observation_space,
-                "tensorboard_log": str(out / "tb"),
-            },
+            source / "model.zip", env=venv, device="cpu", custom_objects=custom_objects
         )
         if source == out and (out / "replay_buffer.pkl").exists():
             model.load_replay_buffer(out / "replay_buffer.pkl")
         return model
-    hyper = dict(config.hyperparameters)
+    hyper = linear_schedules(config.hyperparameters)
     noise_std = hyper.pop("action_noise_std", None)
     if noise_std is not None:
         n_actions = venv.action_space.shape[0]
@@ -263,14 +298,14 @@ def _metadata(config: AgentConfig, out: Path, seed: int, eval_seeds, source) -> 
     if source is not None:
         started_from = json.loads((source / "metadata.json").read_text())
         metadata["wall_s"] = started_from["wall_s"]
-        metadata["samples"] = started_from["samples"]
+        metadata["samples"] = started_from.get("samples", 0)
         metadata["init_from"] = {
             "path": config.init_from.format(seed=seed),
             "timesteps": started_from["timesteps"],
             "agent_timesteps": started_from.get("selected", {}).get(
                 "timesteps", started_from["timesteps"]
             ),
-            "samples": started_from["samples"],
+            "samples": started_from.get("samples", 0),
             "wall_s": started_from["wall_s"],
         }
     return metadata
@@ -363,6 +398,6 @@ def train(
         )
     if recorder.last_evaluated_timesteps() != model.num_timesteps:
         recorder.evaluate_and_checkpoint()
-    recorder.ship_selected()
+    ship_selected(out)
     venv.close()
     return out

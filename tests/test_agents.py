@@ -13,6 +13,7 @@ from agents.training import (
     EVAL_SEEDS,
     TUNING_SEEDS,
     environment_wrappers,
+    linear_schedules,
     load_agent,
     load_config,
     make_env,
@@ -249,7 +250,7 @@ def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_
     state_config.write_text(
         f"{RIGID}:\n  n_timesteps: 256\n  n_envs: 1\n  n_steps: 128\n  batch_size: 64\n"
         "  env_kwargs: {episode_time: 0.2}\n  wrappers: [agents.wrappers.TimeFeature]\n"
-        "  normalize: {norm_obs: true}\n"
+        "  normalize: {norm_obs: true}\n  learning_rate: lin_3e-4\n"
     )
     kwargs = dict(eval_freq=10**6, eval_seeds=EVAL_SEEDS[:1], progress_bar=False)
     source = train(
@@ -258,7 +259,7 @@ def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_
     estimate_config = tmp_path / "estimates.yml"
     estimate_config.write_text(
         f"{RIGID}:\n  n_timesteps: 256\n  init_from: {tmp_path / 'seed'}{{seed}}\n  n_envs: 1\n"
-        "  n_steps: 128\n  batch_size: 64\n"
+        "  n_steps: 128\n  batch_size: 64\n  learning_rate: 0.0001\n"
         "  env_kwargs: {episode_time: 0.2, observation: measurement}\n"
         "  wrappers: [agents.wrappers.FilteredObservation, agents.wrappers.TimeFeature]\n"
         "  normalize: {norm_obs: true}\n"
@@ -289,8 +290,23 @@ def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_
     assert after["timesteps"] == after["init_from"]["agent_timesteps"] + 256 == 512
     assert after["wall_s"] > before["wall_s"]
     assert after["environment_wrappers"] == ["agents.wrappers.FilteredObservation"]
+    # The source decays its learning rate; the continued run trains at its own config's rate.
+    from stable_baselines3 import PPO
+
+    assert PPO.load(source / "model.zip").lr_schedule(0.5) == pytest.approx(1.5e-4)
+    assert PPO.load(run / "model.zip").lr_schedule(0.5) == pytest.approx(1e-4)
     with pytest.raises(FileNotFoundError, match="init_from"):
         train("ppo", RIGID, seed=2, out_dir=tmp_path / "x", config_path=estimate_config, **kwargs)
+
+
+def test_lin_strings_become_schedules_falling_linearly_to_zero():
+    hyper = linear_schedules({"learning_rate": "lin_3e-4", "clip_range": 0.2, "policy": "lin"})
+    schedule = hyper["learning_rate"]
+    # SB3 passes the progress remaining: 1 at the start of training, 0 at its end.
+    assert [schedule(p) for p in (1.0, 0.25, 0.0)] == pytest.approx([3e-4, 7.5e-5, 0.0])
+    assert hyper["clip_range"] == 0.2 and hyper["policy"] == "lin"
+    with pytest.raises(ValueError, match="lin_<number>"):
+        linear_schedules({"learning_rate": "lin_fast"})
 
 
 def test_training_seeds_as_parallel_tasks_give_the_same_agents_on_every_backend(tmp_path):

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from agents.benchmark import PRETRAINED_DIR
-from agents.policy import recorded_evaluation
+from agents.policy import action_repeats, recorded_evaluation
 from agents.training import ALGORITHMS, make_env
 from controllers.evaluation import rollout
 
@@ -35,15 +35,6 @@ def _metadata(run: Path) -> dict:
 
 def _variant(run: Path) -> str:
     return "filter" if run.relative_to(PRETRAINED_DIR).parts[0] == "filter" else "state"
-
-
-def _action_repeats(metadata: dict) -> list[int]:
-    """The holds of the run's recorded agents.wrappers.ActionRepeat wrappers."""
-    return [
-        wrapper["agents.wrappers.ActionRepeat"]["repeat"]
-        for wrapper in metadata["environment_wrappers"]
-        if isinstance(wrapper, dict) and "agents.wrappers.ActionRepeat" in wrapper
-    ]
 
 
 class RandomPolicy:
@@ -79,7 +70,7 @@ def test_every_shipped_run_decides_at_a_recorded_rate_and_counts_its_samples():
     (agents.wrappers.ActionRepeat), and the samples stepped recorded beside the decisions."""
     for run in RUNS:
         metadata = _metadata(run)
-        repeats = _action_repeats(metadata)
+        repeats = action_repeats(metadata)
         assert repeats and repeats[0] > 1, run
         # A run continued from another counts the source's samples and continues from its
         # agent's decisions; the last decision of an episode may hold fewer samples.

@@ -27,6 +27,15 @@ tether_env/RigidTetherRetrieval-v0:
       reward_floor: null
       batch_size: 256
       normalize: {norm_obs: true, norm_reward: true}
+    # With the floor: twice the shipped budget, the learning rate falling linearly to 0 (rl-zoo's
+    # lin_ schedules, against the late collapses), with and without target_kl.
+    lr_linear_400k:
+      n_timesteps: 400000
+      learning_rate: lin_3e-4
+    lr_linear_400k_no_target_kl:
+      n_timesteps: 400000
+      learning_rate: lin_3e-4
+      target_kl: null
   sac:
     without_floor:
       reward_floor: null

@@ -25,17 +25,18 @@
 #   InvertedPendulumSwingup entries (SB3's defaults); n_envs 8 (rl-zoo 8-16) with n_steps 256,
 #   2,048 decisions (16 tether episodes) per update; batch 64 (SB3's default; rl-zoo 64-128).
 # - net [64, 64] (SB3's default MlpPolicy), gSDE (use_sde, sde_sample_freq 4, log_std_init -2:
-#   rl-zoo's pybullet entries).
-# - Tethers: learning rate lin_3e-4, falling linearly to 0 over the run (rl-zoo's lin_ schedules,
-#   e.g. its BipedalWalker and Atari entries), no target_kl; rigid 300k decisions, flexible 250k.
-#   The search's lr_linear_400k variants (with the reward floor): without target_kl 9.63 on the
-#   tuning seeds at 180k decisions and 10.5-10.6 from 300k on; with target_kl 0.02, 10.9 at 180k,
-#   a collapse to 36.7 at 220k and 17.2 at the end.
-# - The search on training seed 100 (agents/configs/search/ppo_*.md), before the reward floor:
-#   independent Gaussian noise reached 14.2 at 125k decisions and collapsed to 450; gSDE fell to
-#   17.4 and collapsed to 1,340 at 225k; target_kl 0.02 held 23-31 without collapsing; batch 64
-#   learned twice as fast (24 at 75k against 51) and reached 12.2, with a collapse to 125 and a
-#   recovery on the way.
+#   rl-zoo's pybullet entries), target_kl 0.02.
+# - The search on training seed 100 (agents/configs/search/ppo_*.md): independent Gaussian noise
+#   reached 14.2 at 125k decisions and collapsed to 450; gSDE fell to 17.4 and collapsed to
+#   1,340 at 225k; target_kl 0.02 held 23-31 without collapsing; batch 64 learned twice as fast
+#   (24 at 75k against 51) and reached 12.2, with a collapse to 125 and a recovery on the way.
+# - Tried on the rigid tether with the reward floor and kept out: the learning rate falling
+#   linearly to 0 (rl-zoo's lin_3e-4) without target_kl, search variant lr_linear_400k_no_target_kl
+#   (9.63 on the tuning seeds at 180k decisions on seed 100, flat after). On training seeds 0-3
+#   at 300k decisions three of the four collapsed for good to a tumble (~118) at 130-190k, the
+#   falling rate unable to climb back; their selected checkpoints scored 10.8, 12.0, 12.4 and
+#   10.5 on the tuning seeds against 10.7, 12.5, 9.6 and 12.1 for this recipe's, at 1.5 times
+#   the decisions. With target_kl 0.02 the falling rate did worse on seed 100 (17.2 at the end).
 # - reward_floor (agents.vec_env.RewardFloor, training only): the collapses coincide with
 #   exploratory training episodes that cost 10^3-10^4 (a loss is charged its state's cost rate
 #   for the time left), which drive the value loss to 5e7; clipping each decision's reward at
@@ -45,7 +46,7 @@
 #   the learning curves show every evaluation, and a dot on the checkpoint shipped.
 # - CenteredAction puts the agent's zero action on the hold tension (tether) or the trim (F-15).
 tether_env/RigidTetherRetrieval-v0:
-  n_timesteps: 300000
+  n_timesteps: 200000
   n_envs: 8
   policy: MlpPolicy
   scenario: perturbed
@@ -60,9 +61,10 @@ tether_env/RigidTetherRetrieval-v0:
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: lin_3e-4
+  learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
+  target_kl: 0.02
   use_sde: true
   sde_sample_freq: 4
   policy_kwargs: {net_arch: [64, 64], log_std_init: -2}
@@ -70,7 +72,7 @@ tether_env/RigidTetherRetrieval-v0:
 tether_env/FlexibleTetherRetrieval-v0:
   # The rigid tether's recipe (same task, same decision horizon); the plant is 3.5x slower to
   # step, hence fewer decisions.
-  n_timesteps: 250000
+  n_timesteps: 150000
   n_envs: 8
   policy: MlpPolicy
   scenario: perturbed
@@ -85,9 +87,10 @@ tether_env/FlexibleTetherRetrieval-v0:
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: lin_3e-4
+  learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
+  target_kl: 0.02
   use_sde: true
   sde_sample_freq: 4
   policy_kwargs: {net_arch: [64, 64], log_std_init: -2}

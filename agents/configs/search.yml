@@ -2,10 +2,10 @@
 # on the evaluation seeds): environment id -> algorithm -> variant -> keys replacing those of
 # the algorithm's entry in agents/configs/<algo>.yml ({} would be that entry unchanged).
 #
-# The variants are written relative to the shipped entries. Every variant here ran before the
-# reward floor (agents.vec_env.RewardFloor) was added: it came from the runs' training logs
-# (PPO's value loss at 5e7 on training episodes costing 2e4), so each variant lists
-# `reward_floor: null`; the shipped runs' learning curves are the test of the floor.
+# The variants are written relative to the shipped entries. The variants that list
+# `reward_floor: null` ran before the reward floor (agents.vec_env.RewardFloor) was added: it
+# came from the runs' training logs (PPO's value loss at 5e7 on training episodes costing 2e4);
+# the shipped runs' learning curves are the test of the floor. The lr_linear ones ran with it.
 tether_env/RigidTetherRetrieval-v0:
   ppo:
     without_floor:

@@ -1,11 +1,10 @@
 # PPO trained on the square-root UKF's estimates: the measurement-observation tether envs with
 # agents.wrappers.FilteredObservation in front of the agent (the same filter as the benchmark's
 # "+filter" policies, controllers.tether.estimation.tether_filter_factory; the filter sees every
-# sample, the agent decides every 10th). Otherwise the hyperparameters of ../ppo.yml, except the
-# learning rate: a constant 3e-4 (the state-trained run's schedule ends at 0). Each seed starts
-# from the state-trained agent of the same seed (init_from, its selected checkpoint) and trains
-# on estimates for n_timesteps more decisions with this file's optimisation settings; the
-# training cost reported includes the state-trained run.
+# sample, the agent decides every 10th). Otherwise the hyperparameters of ../ppo.yml. Each seed
+# starts from the state-trained agent of the same seed (init_from, its selected checkpoint) and
+# trains on estimates for n_timesteps more decisions; the training cost reported includes the
+# state-trained run.
 tether_env/RigidTetherRetrieval-v0:
   n_timesteps: 30000
   init_from: agents/pretrained/ppo/tether_env_RigidTetherRetrieval-v0/seed{seed}
@@ -29,6 +28,7 @@ tether_env/RigidTetherRetrieval-v0:
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
+  target_kl: 0.02
   use_sde: true
   sde_sample_freq: 4
   policy_kwargs: {net_arch: [64, 64], log_std_init: -2}
@@ -56,6 +56,7 @@ tether_env/FlexibleTetherRetrieval-v0:
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
+  target_kl: 0.02
   use_sde: true
   sde_sample_freq: 4
   policy_kwargs: {net_arch: [64, 64], log_std_init: -2}

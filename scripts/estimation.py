@@ -18,10 +18,18 @@ Scenarios:
 
 Process noise: ``--tune`` fits the process noise of each row by maximum likelihood of the SR-UKF's
 innovations (:func:`controllers.filters.tuning.tune_process_noise`, one scale per block of
-:data:`controllers.f15.estimation.PROCESS_NOISE_GROUPS`) on the training flights
-:data:`TRAINING_SEEDS`, disjoint from the evaluation seeds, and writes it to
-:data:`PROCESS_NOISE_FILE`; every filter of the row then runs with it (``--noise tuned``, the
-default; ``--noise default`` runs the model's untuned values).
+:data:`controllers.f15.estimation.PROCESS_NOISE_GROUPS`) over whole training flights
+:data:`TRAINING_SEEDS`, the fault included, and writes it to :data:`PROCESS_NOISE_FILE`; every
+filter of the row then runs with it (``--noise tuned``, the default; ``--noise default`` runs
+the model's untuned values). The training flights are disjoint from the evaluation seeds.
+
+``--noise switched`` runs two regimes switched by each filter's own fault alarm
+(:meth:`controllers.f15.F15EstimationModel.make_alarmed_filter`): the tuned noise times one
+common scale until the NIS summed over the filter's last 10 updates exceeds the χ² quantile of
+false-alarm probability 1e-4, the tuned noise after it. The scale (``--tune``, or ``--tune
+quiet`` alone) brings the ANEES of the 10 flight states to 1 over the pre-fault part of the
+training flights :data:`QUIET_SEEDS` (the NEES criterion: the likelihood of the innovations is
+flat there, its optimum at the bound, since the truth has no process noise before the fault).
 
 Filters: our SR-UKF (α = 1), our SR-UKF with α = 1e-3, our EKF (complex-step Jacobians), our
 UKF, and FilterPy's UKF (α = 1; it calls the model once per sigma point, so by default it runs on
@@ -71,6 +79,9 @@ FAITHFUL_PRIOR = {"A_jsbsim"}
 with JSBSim as the truth it divides the pre-fault ANEES by about 5 before any tuning."""
 TRAINING_SEEDS = (1000, 1001)
 """Seeds of the flights the process noise is tuned on; evaluation seeds must not meet them."""
+QUIET_SEEDS = tuple(range(1000, 1030))
+"""Training flights whose pre-fault parts scale the quiet regime's noise (the NEES of a flight
+is heavy-tailed: one flight of 30 has 4 times the mean)."""
 PROCESS_NOISE_FILE = Path(__file__).with_name("estimation_process_noise.json")
 """The tuned process noise per row, written by ``--tune``."""
 TUNED_FILTER = "srukf"
@@ -108,15 +119,44 @@ def make_model(scenario: str, env, process_std=None):
     return F15EstimationModel(plant, suite, env.trim, dt=env.dt, process_std=process_std)
 
 
-def load_process_noise(scenario: str, path: Path = PROCESS_NOISE_FILE) -> np.ndarray:
-    """The tuned process-noise standard deviations (20,) of a row, from ``--tune``'s file."""
+def load_process_noise(
+    scenario: str, path: Path = PROCESS_NOISE_FILE, regime: str = "alert"
+) -> np.ndarray:
+    """The tuned process-noise standard deviations (20,) of a row's ``regime`` ("alert" or
+    "quiet"), from ``--tune``'s file."""
     entries = json.loads(path.read_text()) if path.exists() else {}
-    if scenario not in entries:
+    entry = entries.get(scenario, {})
+    if regime == "quiet":
+        entry = entry.get("quiet", {})
+    if "process_std" not in entry:
         raise ValueError(
-            f"no tuned process noise for {scenario!r} in {path}; run scripts/estimation.py "
-            f"--tune --scenarios {scenario}, or use --noise default"
+            f"no tuned {regime} process noise for {scenario!r} in {path}; run "
+            f"scripts/estimation.py --tune --scenarios {scenario}, or use --noise tuned or "
+            "default"
         )
-    return np.array(entries[scenario]["process_std"])
+    return np.array(entry["process_std"])
+
+
+def training_records(scenario: str, seeds, episode_time: float, *, pre_fault: bool = False):
+    """The filters' model of a row and one training record per seed, each flight flown with
+    the excitation SAS, its measurements as the filters read them and its true augmented
+    state; with ``pre_fault`` only the part before the fault's onset."""
+    from controllers.f15 import ExcitationSAS, fly
+    from controllers.filters.tuning import TrainingRecord
+
+    env = make_env(scenario, episode_time)
+    model = make_model(scenario, env)
+    suite = env.config["sensors"]
+    records = []
+    for seed in seeds:
+        flight = fly(env, seed, ExcitationSAS(env.plant, env.trim, suite, dt=env.dt))
+        if pre_fault:
+            flight = flight.head(int(np.count_nonzero(flight.t < flight.onset)))
+        pairs = zip(flight.observations, flight.fresh, strict=True)
+        measurements = np.array([model.measurement(o, f) for o, f in pairs])
+        truth = model.truth(flight.states, flight.params)
+        records.append(TrainingRecord(flight.commands, measurements, truth))
+    return model, records
 
 
 def tune_scenario(scenario: str, seeds, episode_time: float, maxfev: int) -> dict:
@@ -126,19 +166,10 @@ def tune_scenario(scenario: str, seeds, episode_time: float, maxfev: int) -> dic
     :data:`~controllers.f15.estimation.PROCESS_NOISE_GROUPS`, from the model's default noise;
     Nelder-Mead, at most ``maxfev`` evaluations, converged when the simplex spans less than
     0.05 in every log-variance scale and 0.5 in log-likelihood."""
-    from controllers.f15 import ExcitationSAS, fly
     from controllers.f15.estimation import DEFAULT_PROCESS_STD, PROCESS_NOISE_GROUPS
-    from controllers.filters.tuning import TrainingRecord, tune_process_noise
+    from controllers.filters.tuning import tune_process_noise
 
-    env = make_env(scenario, episode_time)
-    model = make_model(scenario, env)
-    suite = env.config["sensors"]
-    records = []
-    for seed in seeds:
-        flight = fly(env, seed, ExcitationSAS(env.plant, env.trim, suite, dt=env.dt))
-        pairs = zip(flight.observations, flight.fresh, strict=True)
-        measurements = np.array([model.measurement(o, f) for o, f in pairs])
-        records.append(TrainingRecord(flight.commands, measurements))
+    model, records = training_records(scenario, seeds, episode_time)
     groups = list(PROCESS_NOISE_GROUPS.values())
     Q0 = np.diag(DEFAULT_PROCESS_STD**2)
     result = tune_process_noise(
@@ -164,6 +195,69 @@ def tune_scenario(scenario: str, seeds, episode_time: float, maxfev: int) -> dic
     }
 
 
+def tune_quiet_scale(scenario: str, seeds, episode_time: float, process_std, maxfev: int) -> dict:
+    """The quiet regime of a row (a JSON-ready entry): ``process_std`` times the common scale
+    that brings the SR-UKF's ANEES of the 10 flight states to 1 over the pre-fault part of the
+    flights of ``seeds`` (:func:`~controllers.filters.tuning.tune_process_noise`, NEES
+    criterion; Nelder-Mead from 1e-6 on the variance, between e^-40 and e^8)."""
+    from controllers.f15.estimation import N_AUGMENTED
+    from controllers.f15.flights import NEES_STATES
+    from controllers.filters.tuning import tune_process_noise
+
+    model, records = training_records(scenario, seeds, episode_time, pre_fault=True)
+    result = tune_process_noise(
+        lambda Q: model.make_filter(TUNED_FILTER, Q),
+        records,
+        np.diag(np.asarray(process_std) ** 2),
+        [np.arange(N_AUGMENTED)],
+        criterion="nees",
+        nees_states=NEES_STATES,
+        x0=[-14.0],
+        bounds=(-40.0, 8.0),
+        options={"xatol": 0.05, "fatol": 1e-4, "maxfev": maxfev},
+    )
+    return {
+        "process_std": np.sqrt(np.diag(result.Q)).tolist(),
+        "std_scale": float(result.std_scales[0]),
+        "training_seeds": list(seeds),
+        "anees": result.summary.anees,
+        "success": result.success,
+        "status": result.status,
+        "message": result.message,
+        "evaluations": result.nfev,
+    }
+
+
+def _make_filter(model, kind: str, quiet_std):
+    """A filter of the row: on switched noise when ``quiet_std`` is given."""
+    if quiet_std is None:
+        return model.make_filter(kind)
+    return model.make_alarmed_filter(kind, quiet_std)
+
+
+def alarm_summary(filters, records) -> dict:
+    """When the fault alarms of switched filters fired: seconds after the onset (median and
+    max), runs that alarmed before the onset, and runs that never alarmed."""
+    delays, early, silent = [], 0, 0
+    for filt, record in zip(filters, records, strict=True):
+        if filt.alarm_update is None:
+            silent += 1
+            continue
+        # The alarm's update index counts updates; the record's fresh rows say when they were.
+        updated = np.flatnonzero(record.fresh.any(axis=1))
+        t_alarm = record.t[updated[filt.alarm_update]]
+        if t_alarm < record.onset:
+            early += 1
+        else:
+            delays.append(float(t_alarm - record.onset))
+    return {
+        "delay_median_s": float(np.median(delays)) if delays else None,
+        "delay_max_s": float(np.max(delays)) if delays else None,
+        "before_onset": early,
+        "never": silent,
+    }
+
+
 def run_scenario(
     scenario: str,
     seeds,
@@ -172,12 +266,15 @@ def run_scenario(
     filterpy_steps: int | None = None,
     onset=ESTIMATION_ONSET_S,
     process_std=None,
+    quiet_std=None,
 ):
     """Figures of every filter in one scenario, and the runs of the first seed (for plots).
 
     FilterPy's UKF runs on the first ``filterpy_seeds`` seeds, on their first
-    ``filterpy_steps`` steps (all when None). ``process_std``: the filters' process noise
-    (default: the model's)."""
+    ``filterpy_steps`` steps (all when None), and is compared with our SR-UKF on the same
+    noise (the alert noise throughout). ``process_std``: the filters' process noise (default:
+    the model's); ``quiet_std``: the quiet regime's, which makes every filter of ours switch
+    to ``process_std`` at its fault alarm (None: no switch)."""
     from controllers.f15 import FILTER_KINDS, ExcitationSAS, fly, run_filter, summarise_runs
 
     env = make_env(scenario, episode_time, onset)
@@ -185,6 +282,7 @@ def run_scenario(
     model = make_model(scenario, env, process_std)
     runs = {kind: [] for kind in FILTER_KINDS}
     runs["filterpy_ukf"] = []
+    alarmed = {kind: [] for kind in FILTER_KINDS}
     flights = []
     try:
         import filterpy  # noqa: F401
@@ -197,18 +295,25 @@ def run_scenario(
         record = fly(env, seed, ExcitationSAS(env.plant, env.trim, suite, dt=env.dt))
         flights.append(record)
         for kind in FILTER_KINDS:
-            runs[kind].append(run_filter(model.make_filter(kind), model, record))
+            filt = _make_filter(model, kind, quiet_std)
+            runs[kind].append(run_filter(filt, model, record))
+            alarmed[kind].append(filt)
         if has_filterpy and i < filterpy_seeds:
             peer_record = record if filterpy_steps is None else record.head(filterpy_steps)
             peer = run_filter(model.make_filterpy(), model, peer_record, filterpy=True)
             runs["filterpy_ukf"].append(peer)
-            ours = runs["srukf"][-1].estimates[: len(peer_record.t)]
+            same_noise = runs["srukf"][-1]
+            if quiet_std is not None:
+                same_noise = run_filter(model.make_filter("srukf"), model, peer_record)
+            ours = same_noise.estimates[: len(peer_record.t)]
             scale = np.maximum(1.0, np.abs(ours))
             agreement.append(float(np.nanmax(np.abs(peer.estimates - ours) / scale)))
     filters = {kind: summarise_runs(r) for kind, r in runs.items() if r}
     for kind, kind_runs in runs.items():
         if kind_runs:
             filters[kind]["consistency"] = consistency(kind_runs, flights, model.sizes)
+        if quiet_std is not None and kind in alarmed:
+            filters[kind]["alarm"] = alarm_summary(alarmed[kind], flights)
     out = {
         "sensors": ESTIMATION_SCENARIOS[SCENARIOS[scenario][0]][1],
         "fault": ESTIMATION_SCENARIOS[SCENARIOS[scenario][0]][0],
@@ -351,6 +456,14 @@ def print_table(name: str, result: dict, file=sys.stdout):
     if "process_noise" in result:
         scales = ", ".join(f"{k} {v:.3g}" for k, v in result["process_noise"]["std_scales"].items())
         print(f"Process noise: {result['process_noise']['label']} ({scales}).", file=file)
+    alarms = {kind: f["alarm"] for kind, f in result["filters"].items() if "alarm" in f}
+    if alarms:
+        cells = "; ".join(
+            f"{FILTER_LABELS[kind]} {_fmt(a['delay_median_s'])} / {_fmt(a['delay_max_s'])} s, "
+            f"{a['before_onset']} before the onset, {a['never']} never"
+            for kind, a in alarms.items()
+        )
+        print(f"Fault alarm after the onset (median / max): {cells}.", file=file)
     if "filterpy_vs_srukf" in result:
         a = result["filterpy_vs_srukf"]
         print(
@@ -452,9 +565,13 @@ def main(argv=None):
     parser.add_argument("--plot", metavar="DIR", help="write PNG figures to DIR")
     parser.add_argument(
         "--tune",
-        action="store_true",
-        help=f"tune the process noise of the --scenarios on the training seeds "
-        f"{TRAINING_SEEDS} and write it to --noise-file, then stop",
+        nargs="?",
+        const="all",
+        choices=("all", "quiet"),
+        help=f"tune the process noise of the --scenarios (the alert regime's on the training "
+        f"seeds {TRAINING_SEEDS}, then the quiet regime's on the pre-fault part of seeds "
+        f"{QUIET_SEEDS[0]}-{QUIET_SEEDS[-1]}; 'quiet': only the quiet regime's, from the alert "
+        "noise in --noise-file), write it to --noise-file, then stop",
     )
     parser.add_argument(
         "--tune-evaluations",
@@ -465,9 +582,10 @@ def main(argv=None):
     )
     parser.add_argument(
         "--noise",
-        choices=("tuned", "default"),
+        choices=("tuned", "switched", "default"),
         default="tuned",
-        help="process noise of the filters: --noise-file's, or the model's untuned one",
+        help="process noise of the filters: --noise-file's alert regime throughout "
+        "(%(default)s), its two regimes switched at the fault alarm, or the model's untuned one",
     )
     parser.add_argument("--noise-file", type=Path, default=PROCESS_NOISE_FILE, help="JSON")
     parser.add_argument(
@@ -482,21 +600,37 @@ def main(argv=None):
     if args.tune:
         entries = json.loads(args.noise_file.read_text()) if args.noise_file.exists() else {}
         for name in args.scenarios:
-            entries[name] = tune_scenario(
-                name, TRAINING_SEEDS, args.episode_time, args.tune_evaluations
+            if args.tune == "all":
+                entries[name] = tune_scenario(
+                    name, TRAINING_SEEDS, args.episode_time, args.tune_evaluations
+                )
+            elif name not in entries:
+                parser.error(f"--tune quiet: no alert noise for {name} in {args.noise_file}")
+            entries[name]["quiet"] = tune_quiet_scale(
+                name,
+                QUIET_SEEDS,
+                args.episode_time,
+                entries[name]["process_std"],
+                args.tune_evaluations,
             )
             print(f"{name}: {json.dumps(entries[name])}")
-        args.noise_file.write_text(json.dumps(entries, indent=1) + "\n")
+            # Written after each row: a long tuning keeps what it has done.
+            args.noise_file.write_text(json.dumps(entries, indent=1) + "\n")
         return
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    if set(seeds) & set(TRAINING_SEEDS):
-        parser.error(f"the evaluation seeds must not meet the training seeds {TRAINING_SEEDS}")
+    if set(seeds) & (set(TRAINING_SEEDS) | set(QUIET_SEEDS)):
+        parser.error(
+            f"the evaluation seeds must not meet the training seeds {QUIET_SEEDS[0]}-"
+            f"{QUIET_SEEDS[-1]}"
+        )
     results, examples = {}, {}
     for name in args.scenarios:
         jsbsim_truth = SCENARIOS[name][1] == "jsbsim"
-        process_std = None
-        if args.noise == "tuned":
+        process_std = quiet_std = None
+        if args.noise in ("switched", "tuned"):
             process_std = load_process_noise(name, args.noise_file)
+        if args.noise == "switched":
+            quiet_std = load_process_noise(name, args.noise_file, regime="quiet")
         result, record, runs = run_scenario(
             name,
             seeds,
@@ -505,13 +639,20 @@ def main(argv=None):
             args.filterpy_steps,
             args.onset,
             process_std,
+            quiet_std,
         )
         if process_std is not None:
             entry = json.loads(args.noise_file.read_text())[name]
-            result["process_noise"] = {
-                "label": f"tuned by maximum likelihood on seeds {entry['training_seeds']}",
-                **entry,
-            }
+            label = f"tuned by maximum likelihood on seeds {entry['training_seeds']}"
+            if quiet_std is not None:
+                quiet = entry["quiet"]
+                seeds_q = quiet["training_seeds"]
+                label = (
+                    f"until the fault alarm, {quiet['std_scale']:.3g} x the alert regime's "
+                    f"(ANEES 1 before the fault on seeds {seeds_q[0]}-{seeds_q[-1]}); after "
+                    f"it, the alert regime's, {label}"
+                )
+            result["process_noise"] = {"label": label, **entry}
         else:
             from controllers.f15.estimation import PROCESS_NOISE_GROUPS
 

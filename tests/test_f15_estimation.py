@@ -95,6 +95,24 @@ def test_ekf_and_square_root_filters_track_the_lock(flight):
     assert runs["srukf"].fallbacks == 0
 
 
+def test_an_alarmed_filter_is_quiet_before_the_lock_and_follows_it(flight):
+    """On the quiet noise (the default's x 1e-3) the filter's χ² test stays silent before the
+    lock and fires within 0.2 s of it; from there it follows the lock like the plain filter."""
+    model, record = flight
+    filt = model.make_alarmed_filter("srukf", 1e-3 * DEFAULT_PROCESS_STD)
+    np.testing.assert_allclose(filt.Q, np.diag((1e-3 * DEFAULT_PROCESS_STD) ** 2))
+    run = run_filter(filt, model, record)
+    assert not run.diverged and run.fallbacks == 0
+    assert filt.alarmed
+    t_alarm = record.t[np.flatnonzero(record.fresh.any(axis=1))[filt.alarm_update]]
+    assert record.onset <= t_alarm <= record.onset + 0.2
+    np.testing.assert_allclose(filt.Q, model.augmented.Q)
+    after = record.t > record.onset + 0.6
+    assert np.all(run.estimates[after, N_FILTER_STATE] < 0.5)
+    with pytest.raises(ValueError, match="quiet_process_std"):
+        model.make_alarmed_filter("srukf", DEFAULT_PROCESS_STD[:5])
+
+
 def _synthetic_run(rng, steps=600, onset=4.0, dt=0.02, detect_at=None, std=None):
     t = np.arange(steps) * dt
     std = np.full(N_AUGMENTED, 0.1) if std is None else std
@@ -140,11 +158,13 @@ def test_summary_counts_false_alarms_misses_and_overconfidence():
 
 
 @pytest.mark.slow
-def test_estimation_script_figures_on_one_seed(tmp_path):
+@pytest.mark.parametrize("noise", ["tuned", "switched"])
+def test_estimation_script_figures_on_one_seed(tmp_path, noise):
     out = tmp_path / "estimation.json"
     load_script("estimation.py").main(
         ["--seeds", "1", "--episode-time", "2.6", "--onset", "1.2", "1.2",
-         "--filterpy-steps", "8", "--scenarios", "A", "B", "--json", str(out)],
+         "--filterpy-steps", "8", "--scenarios", "A", "B", "--json", str(out),
+         "--noise", noise],
     )  # fmt: skip
     document = json.loads(out.read_text())
     assert set(document["scenarios"]) == {"A", "B"}
@@ -171,6 +191,11 @@ def test_estimation_script_figures_on_one_seed(tmp_path):
         # The tuned fault-parameter noise (about half the default's in both rows) trades
         # detection time for consistency: 1.4 s in B on this short flight.
         assert sr["t_detect_s"]["missed"] == 0 and sr["t_detect_s"]["median"] < 1.5
+        if noise == "switched":
+            # The filters switch from the quiet to the alert noise at the fault, not before.
+            assert sr["alarm"]["before_onset"] == 0 and sr["alarm"]["never"] == 0
+        else:
+            assert "alarm" not in sr
         consistency = sr["consistency"]
         assert {"anees", "anees_share_in_band", "anis", "anis_share_in_band"} <= set(consistency)
         assert 0.0 <= consistency["anees_share_in_band"]["pre_fault"] <= 1.0
@@ -222,21 +247,12 @@ def test_shipped_process_noise_is_what_its_tuning_found():
     flights, and moving any group's log-variance scale by ±0.5 does not raise it by more than
     the tuning's tolerance (0.5): the stored values are the likelihood's maximum."""
     from controllers.f15.estimation import PROCESS_NOISE_GROUPS
-    from controllers.filters.tuning import TrainingRecord, innovation_summary, scaled_covariance
+    from controllers.filters.tuning import innovation_summary, scaled_covariance
 
     script = load_script("estimation.py")
     entry = json.loads(script.PROCESS_NOISE_FILE.read_text())["A"]
     assert entry["training_seeds"] == list(script.TRAINING_SEEDS)
-    env = script.make_env("A", entry["episode_time_s"])
-    model = script.make_model("A", env)
-    suite = env.config["sensors"]
-    records = []
-    for seed in entry["training_seeds"]:
-        record = fly(env, seed, ExcitationSAS(env.plant, env.trim, suite, dt=env.dt))
-        z = [
-            model.measurement(o, f) for o, f in zip(record.observations, record.fresh, strict=True)
-        ]
-        records.append(TrainingRecord(record.commands, np.array(z)))
+    model, records = script.training_records("A", entry["training_seeds"], entry["episode_time_s"])
     Q = np.diag(np.asarray(entry["process_std"]) ** 2)
 
     def log_likelihood(Q):
@@ -253,3 +269,28 @@ def test_shipped_process_noise_is_what_its_tuning_found():
             theta = np.zeros(len(groups))
             theta[g] = step
             assert log_likelihood(scaled_covariance(Q, groups, theta)) < best + 0.5, (g, step)
+
+
+def test_shipped_quiet_noise_brings_the_pre_fault_anees_to_one():
+    """Row A's quiet regime: the stored ANEES of the 10 flight states over the pre-fault part
+    of the 30 training flights is reproduced at the stored noise, and it is 1 (the NEES
+    criterion's root, to its tolerance); the alert noise there is conservative."""
+    from controllers.f15.flights import NEES_STATES
+    from controllers.filters.tuning import innovation_summary
+
+    script = load_script("estimation.py")
+    entry = json.loads(script.PROCESS_NOISE_FILE.read_text())["A"]
+    quiet = entry["quiet"]
+    assert quiet["training_seeds"] == list(script.QUIET_SEEDS) and quiet["success"]
+    model, records = script.training_records(
+        "A", quiet["training_seeds"], entry["episode_time_s"], pre_fault=True
+    )
+
+    def anees(std):
+        Q = np.diag(np.asarray(std) ** 2)
+        total = [innovation_summary(model.make_filter("srukf", Q), r, NEES_STATES) for r in records]
+        return sum(total[1:], total[0]).anees
+
+    assert anees(quiet["process_std"]) == pytest.approx(quiet["anees"], rel=1e-9)
+    assert quiet["anees"] == pytest.approx(1.0, abs=0.02)
+    assert anees(entry["process_std"]) < 0.8

@@ -149,6 +149,56 @@ def test_nis_matching_fits_one_common_scale():
         tune_process_noise(ekf, training, Q_START, GROUPS, criterion="nis")
 
 
+# A constant-velocity track with only the position measured: the velocity's noise hardly shows
+# in the innovations' covariance but sets the velocity's error.
+F_TRACK = np.array([[1.0, 0.1], [0.0, 1.0]])
+H_TRACK = np.array([[1.0, 0.0]])
+Q_TRACK = np.diag([0.001**2, 0.05**2])
+R_TRACK = np.array([[0.1**2]])
+P0_TRACK = np.diag([0.1**2, 0.1**2])
+
+
+def track_filter(Q):
+    return ExtendedKalmanFilter(
+        lambda X, u: X @ F_TRACK.T,
+        lambda X: X @ H_TRACK.T,
+        Q,
+        R_TRACK,
+        np.zeros(2),
+        P0_TRACK,
+        jacobians=(lambda x, u: F_TRACK, lambda x: H_TRACK),
+    )
+
+
+def track_record(seed, steps=400):
+    """A simulated track with its true states (x0 ~ N(0, P0_TRACK))."""
+    rng = np.random.default_rng(seed)
+    states = [rng.multivariate_normal(np.zeros(2), P0_TRACK)]
+    for _ in range(steps):
+        states.append(F_TRACK @ states[-1] + rng.multivariate_normal(np.zeros(2), Q_TRACK))
+    states = np.array(states)
+    z = states @ H_TRACK.T + rng.normal(0.0, 0.1, (steps + 1, 1))
+    return TrainingRecord([None] * steps, z, truth=states)
+
+
+def test_nees_matching_recovers_the_scale_of_the_true_process_noise():
+    """Q0 = Q_TRACK / 9, three simulated records of 400 steps with their truth. Over 8
+    independent training sets the log of q̂/q spread by 0.09 about a mean of 0.04: 0.35 is
+    more than 3 of those spreads. The start is overconfident."""
+    training = [track_record(seed) for seed in (100, 101, 102)]
+    result = tune_process_noise(
+        track_filter, training, Q_TRACK / 9, [[0, 1]], criterion="nees", nees_states=[0, 1]
+    )
+    assert result.success, result.message
+    assert result.summary.anees == pytest.approx(1.0, abs=0.01)
+    assert np.all(np.abs(np.log(np.diag(result.Q) / np.diag(Q_TRACK))) < 0.35)
+    start = sum(
+        (innovation_summary(track_filter(Q_TRACK / 9), r, [0, 1]) for r in training[1:]),
+        innovation_summary(track_filter(Q_TRACK / 9), training[0], [0, 1]),
+    )
+    assert start.anees > 1.5
+
+
 def test_diverging_runs_are_counted_and_the_search_moves_away():
     """A filter that cannot run with a large Q (its model fails) scores +inf there."""
     training = [simulate(30, 100)[0]]
@@ -184,3 +234,15 @@ def test_bad_arguments_raise(kwargs, message):
     arguments = {"groups": GROUPS, **kwargs}
     with pytest.raises(ValueError, match=message):
         tune_process_noise(ekf, [simulate(0, 5)[0]], Q_START, **arguments)
+
+
+def test_the_nees_criterion_needs_states_and_truth():
+    with_truth, without = track_record(0, 5), simulate(0, 5)[0]
+    with pytest.raises(ValueError, match="nees_states"):
+        tune_process_noise(track_filter, [with_truth], Q_TRACK, [[0, 1]], criterion="nees")
+    with pytest.raises(ValueError, match="truth"):
+        tune_process_noise(ekf, [without], Q_START, [[0, 1]], criterion="nees", nees_states=[0])
+    with pytest.raises(ValueError, match="one scale"):
+        tune_process_noise(
+            track_filter, [with_truth], Q_TRACK, [[0], [1]], criterion="nees", nees_states=[0]
+        )

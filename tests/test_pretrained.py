@@ -176,7 +176,7 @@ def _rigid_best_runs():
             yield pytest.param(run, marks=marks, id=_name(run))
 
 
-@pytest.mark.parametrize("run", _rigid_best_runs())
+@pytest.mark.parametrize("run", list(_rigid_best_runs()))
 def test_best_training_seed_beats_the_baseline_law_on_the_rigid_tether(run):
     """Each algorithm's best seed against the feedback-linearised law on the same perturbed
     starts, both stepped sample by sample (the agent holding its action as it was trained)."""

@@ -29,6 +29,7 @@ from controllers.filters import (
     UnscentedKalmanFilter,
     augment_with_parameters,
 )
+from controllers.filters.adaptive import InnovationTriggeredNoise
 from tether_env.envs.f15_fault import action_to_command
 from tether_env.physics.f15 import (
     PARAMETER_NAMES,
@@ -39,7 +40,10 @@ from tether_env.physics.f15 import (
 from tether_env.physics.f15_sensors import sensor_truth
 
 __all__ = [
+    "ALARM_FALSE_ALARM",
+    "ALARM_WINDOW",
     "DEFAULT_PROCESS_STD",
+    "FAULT_JUMP_STD",
     "ESTIMATED_PARAMETERS",
     "PROCESS_NOISE_GROUPS",
     "N_AUGMENTED",
@@ -101,6 +105,14 @@ _INITIAL_STD = np.array(
      0.001 * _DEG, *(0.5 * _DEG / np.sqrt(3),) * 3, 1e-3, 1e-3, *(0.01 * _DEG,) * 4]
 )  # fmt: skip
 _INITIAL_PARAMETER_STD = np.array([0.02, 0.02, 0.05 * _DEG, 0.05 * _DEG])
+FAULT_JUMP_STD = 10.0 * _INITIAL_PARAMETER_STD
+"""Standard deviation of a fault's jump of k and b (0.2 and 0.5°) that a fault alarm opens the
+parameters' covariance to (:meth:`F15EstimationModel.make_alarmed_filter`); the parameter
+random walk of the alert regime covers jumps beyond it."""
+ALARM_WINDOW = 10
+"""Updates whose NIS the fault alarm sums (0.2 s with every sensor at 50 Hz, 1 s at 10 Hz)."""
+ALARM_FALSE_ALARM = 1e-4
+"""The alarm's false-alarm probability per update of a consistent filter."""
 
 
 def to_filter_state(x):
@@ -228,6 +240,37 @@ class F15EstimationModel:
         if Q is not None:
             filt.Q = Q
         return filt
+
+    def make_alarmed_filter(
+        self,
+        kind: str,
+        quiet_process_std: Sequence[float],
+        *,
+        window: int = ALARM_WINDOW,
+        false_alarm: float = ALARM_FALSE_ALARM,
+    ) -> InnovationTriggeredNoise:
+        """A filter of :meth:`make_filter` on the process noise ``quiet_process_std`` (20,)
+        until a χ² test of its innovations alarms, then on the model's own
+        (:class:`~controllers.filters.adaptive.InnovationTriggeredNoise`). At the alarm the
+        covariance of the flight states is opened by the prior's and that of the fault
+        parameters by :data:`FAULT_JUMP_STD`: a fault restarts what the filter had learnt."""
+        quiet = np.asarray(quiet_process_std, dtype=float)
+        if quiet.shape != (N_AUGMENTED,) or not np.all(np.isfinite(quiet)) or np.any(quiet < 0):
+            raise ValueError(
+                f"quiet_process_std must be {N_AUGMENTED} finite non-negative numbers, got "
+                f"{quiet_process_std!r}"
+            )
+        opening = self.augmented.P0.copy()
+        opening[N_FILTER_STATE:, N_FILTER_STATE:] = np.diag(FAULT_JUMP_STD**2)
+        filt = self.make_filter(kind)
+        return InnovationTriggeredNoise(
+            filt,
+            np.diag(quiet**2),
+            filt.Q,
+            window=window,
+            false_alarm=false_alarm,
+            alarm_covariance=opening,
+        )
 
     def make_filterpy(self):
         """FilterPy's UKF on the same model (α = 1, β = 2, κ = 0), one model call per point."""

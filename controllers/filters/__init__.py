@@ -5,8 +5,10 @@
 - :class:`UnscentedKalmanFilter`: the covariance-form UKF it must equal.
 - :class:`ExtendedKalmanFilter`: analytic or batched numerical Jacobians, Joseph form.
 - :func:`augment_with_parameters`: joint state and parameter estimation.
+- :class:`InnovationTriggeredNoise`: process noise switched by a χ² test of the innovations.
 """
 
+from controllers.filters.adaptive import InnovationTriggeredNoise
 from controllers.filters.augmented import AugmentedModel, augment_with_parameters
 from controllers.filters.base import (
     FilterDivergence,
@@ -30,6 +32,7 @@ __all__ = [
     "ExtendedKalmanFilter",
     "FilterDivergence",
     "FilterStats",
+    "InnovationTriggeredNoise",
     "KalmanFilterBase",
     "SigmaPointFilterBase",
     "SigmaWeights",

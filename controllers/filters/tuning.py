@@ -1,10 +1,12 @@
-"""Process-noise tuning on training records: maximum likelihood of the innovations, NIS matching.
+"""Process-noise tuning on training records: maximum likelihood of the innovations, NIS or NEES
+matching.
 
 A Kalman-type filter run over a record ``z_0, u_0, z_1, ..., u_{T-1}, z_T`` factorises the
 likelihood of the measurements into its innovations ``ν_k`` with covariances ``S_k`` (the
 prediction-error decomposition). :func:`tune_process_noise` scales blocks of a process-noise
 covariance ``Q0`` and picks the scales that maximise that likelihood over a few training
-records, or that bring the mean NIS per channel to 1. See docs/filters.md for the maths.
+records, or that bring the mean NIS per channel to 1, or, on simulated records that carry
+the true state, the mean NEES per state to 1. See docs/filters.md for the maths.
 """
 
 import math
@@ -26,7 +28,7 @@ __all__ = [
     "tune_process_noise",
 ]
 
-CRITERIA = ("likelihood", "nis")
+CRITERIA = ("likelihood", "nis", "nees")
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
@@ -42,10 +44,14 @@ class TrainingRecord:
     measurements : ndarray, shape (T + 1, m)
         NaN entries are missing channels (the filter needs ``missing="skip"``); a row of NaN
         is no update.
+    truth : ndarray, shape (T + 1, n), optional
+        The true state at each measurement (a simulated record): the NEES criterion compares
+        the estimate after each step with it.
     """
 
     inputs: Sequence
     measurements: np.ndarray
+    truth: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -61,17 +67,29 @@ class InnovationSummary:
     channels : int
         Σ_k m_k, the measured channels over the updates (the NIS sum's expectation).
     updates : int
+    nees : float
+        Σ_k e_kᵀ P_k⁻¹ e_k over the steps, e_k the error of the states compared (0 without
+        truth).
+    nees_terms : int
+        Steps times states compared (the NEES sum's expectation).
     """
 
     log_likelihood: float
     nis: float
     channels: int
     updates: int
+    nees: float = 0.0
+    nees_terms: int = 0
 
     @property
     def anis(self) -> float:
         """Mean NIS per channel: 1 for a consistent filter."""
         return self.nis / self.channels if self.channels else math.nan
+
+    @property
+    def anees(self) -> float:
+        """Mean NEES per state compared: 1 for a consistent filter."""
+        return self.nees / self.nees_terms if self.nees_terms else math.nan
 
     def __add__(self, other: "InnovationSummary") -> "InnovationSummary":
         return InnovationSummary(
@@ -79,32 +97,57 @@ class InnovationSummary:
             self.nis + other.nis,
             self.channels + other.channels,
             self.updates + other.updates,
+            self.nees + other.nees,
+            self.nees_terms + other.nees_terms,
         )
 
 
-def innovation_summary(filt: KalmanFilterBase, record: TrainingRecord) -> InnovationSummary:
-    """Run ``filt`` over ``record`` and sum its innovations' log-likelihood and NIS.
+def innovation_summary(
+    filt: KalmanFilterBase, record: TrainingRecord, nees_states: Sequence[int] | None = None
+) -> InnovationSummary:
+    """Run ``filt`` over ``record`` and sum its innovations' log-likelihood and NIS, and with
+    ``nees_states`` the NEES of those states after every step (the record needs ``truth``).
 
     Raises what the filter raises (:class:`~controllers.filters.base.FilterDivergence`, a
     ValueError for bad input); :func:`tune_process_noise` counts a divergence as a failed
     evaluation.
     """
     log_likelihood, nis, channels, updates = 0.0, 0.0, 0, 0
+    nees, nees_terms = 0.0, 0
+    if nees_states is not None:
+        if record.truth is None:
+            raise ValueError("the NEES needs records with truth")
+        states = np.asarray(nees_states, dtype=int)
+        truth = np.asarray(record.truth, dtype=float)
+        if truth.shape[0] != len(record.measurements):
+            raise ValueError(
+                f"truth must have one row per measurement ({len(record.measurements)}), "
+                f"got {truth.shape[0]}"
+            )
     for k, z in enumerate(np.asarray(record.measurements, dtype=float)):
         if k > 0:
             filt.predict(record.inputs[k - 1])
-        if np.isnan(z).all():
-            continue
-        filt.update(z)
-        m = filt.innovation.size
-        sign, log_det = np.linalg.slogdet(filt.innovation_cov)
-        if sign <= 0.0 or not math.isfinite(filt.nis):
-            raise FilterDivergence(f"the innovation covariance is singular at update {k}")
-        log_likelihood -= 0.5 * (log_det + filt.nis + m * _LOG_2PI)
-        nis += filt.nis
-        channels += m
-        updates += 1
-    return InnovationSummary(log_likelihood, nis, channels, updates)
+        if not np.isnan(z).all():
+            summary = _update(filt, z, k)
+            log_likelihood += summary[0]
+            nis += filt.nis
+            channels += summary[1]
+            updates += 1
+        if nees_states is not None:
+            error = (filt.x - truth[k])[states]
+            nees += float(error @ np.linalg.solve(filt.P[np.ix_(states, states)], error))
+            nees_terms += states.size
+    return InnovationSummary(log_likelihood, nis, channels, updates, nees, nees_terms)
+
+
+def _update(filt: KalmanFilterBase, z: np.ndarray, k: int) -> tuple[float, int]:
+    """Update ``filt`` with ``z``; the innovation's log-likelihood and its channel count."""
+    filt.update(z)
+    m = filt.innovation.size
+    sign, log_det = np.linalg.slogdet(filt.innovation_cov)
+    if sign <= 0.0 or not math.isfinite(filt.nis):
+        raise FilterDivergence(f"the innovation covariance is singular at update {k}")
+    return -0.5 * (log_det + filt.nis + m * _LOG_2PI), m
 
 
 def scaled_covariance(Q0: np.ndarray, groups: Sequence, log_scales: np.ndarray) -> np.ndarray:
@@ -136,9 +179,10 @@ class NoiseTuningResult:
         (the message then says so).
     fun : float
         The objective at the optimum: the negative log-likelihood summed over the records, or
-        the squared log of the mean NIS per channel.
+        the squared log of the mean NIS per channel or of the mean NEES per state.
     summary : InnovationSummary
-        Innovations of every record at the optimum (log-likelihood, ANIS).
+        Innovations of every record at the optimum (log-likelihood, ANIS; ANEES with the
+        NEES criterion).
     at_bound : ndarray of bool
         Groups whose θ ended within 1e-3 of a bound: the data asks for more (or less) noise
         than the bounds allow.
@@ -182,6 +226,7 @@ def tune_process_noise(
     method: str = "Nelder-Mead",
     options: dict | None = None,
     standard_errors: bool = False,
+    nees_states: Sequence[int] | None = None,
 ) -> NoiseTuningResult:
     """Scale blocks of a process-noise covariance to fit training records.
 
@@ -197,12 +242,15 @@ def tune_process_noise(
     groups : sequence of index arrays
         One free scale per group: the variances of its states are multiplied by ``exp(θ_g)``.
         States outside every group keep Q0.
-    criterion : {"likelihood", "nis"}
+    criterion : {"likelihood", "nis", "nees"}
         "likelihood": minimise the negative log-likelihood of the innovations summed over the
         records (maximum likelihood; each group's scale is identified by how its noise shapes
         the innovation covariances over time). "nis": minimise ``log(ANIS)²``, ANIS the mean
         NIS per channel over the records; it is one equation, so it takes exactly one group
-        (e.g. a common factor on a Q tuned by likelihood).
+        (e.g. a common factor on a Q tuned by likelihood). "nees": minimise ``log(ANEES)²``,
+        ANEES the mean NEES per state of ``nees_states`` over every step of the records,
+        which must carry ``truth`` (simulations); one equation and one group, like "nis". It
+        sees the states the innovations resolve slowly, where the likelihood is flat.
     x0 : sequence of float, optional
         Starting θ (default zeros: Q0 itself).
     bounds : (low, high)
@@ -218,6 +266,8 @@ def tune_process_noise(
         confidence interval) and ``maxfev=200 * len(groups)``.
     standard_errors : bool
         Also compute the standard errors of θ (2 g² + 1 more evaluations for g groups).
+    nees_states : sequence of int, optional
+        The states the NEES criterion compares (required by it, ignored otherwise).
 
     Returns
     -------
@@ -242,10 +292,18 @@ def tune_process_noise(
             f"groups must be disjoint indices in [0, {Q0.shape[0]}), "
             f"got {[g.tolist() for g in groups]}"
         )
-    if criterion == "nis" and len(groups) != 1:
+    if criterion in ("nis", "nees") and len(groups) != 1:
         raise ValueError(
-            f"the NIS criterion is one equation and fits one scale, got {len(groups)} groups"
+            f"the {criterion.upper()} criterion is one equation and fits one scale, got "
+            f"{len(groups)} groups"
         )
+    if criterion == "nees":
+        if nees_states is None:
+            raise ValueError("the NEES criterion needs nees_states")
+        if any(record.truth is None for record in records):
+            raise ValueError("the NEES criterion needs records with truth")
+    else:
+        nees_states = None
     low, high = (float(b) for b in bounds)
     if not low < high:
         raise ValueError(f"bounds must be (low, high) with low < high, got {bounds!r}")
@@ -262,7 +320,7 @@ def tune_process_noise(
         total = InnovationSummary(0.0, 0.0, 0, 0)
         try:
             for record in records:
-                total = total + innovation_summary(make_filter(Q), record)
+                total = total + innovation_summary(make_filter(Q), record, nees_states)
         except (FilterDivergence, np.linalg.LinAlgError):
             failures += 1
             return None
@@ -274,7 +332,7 @@ def tune_process_noise(
             return math.inf
         if criterion == "likelihood":
             return -summary.log_likelihood
-        return math.log(summary.anis) ** 2
+        return math.log(summary.anis if criterion == "nis" else summary.anees) ** 2
 
     if options is None and method == "Nelder-Mead":
         options = {"xatol": 0.02, "fatol": 0.05, "maxfev": 200 * len(groups)}

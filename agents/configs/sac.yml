@@ -14,6 +14,9 @@
 # - Update-to-data ratio 1/4 (4 environments, one gradient step per vector step) and [64, 64]
 #   networks instead of rl-zoo's 1 and [400, 300]: one gradient step of [400, 300] costs 38 ms on
 #   one core of this machine (64x64: 15 ms), so rl-zoo's recipe would take 1 h per 100k decisions.
+#   With the floor, the search on seed 100 bought little with three times the gradient steps:
+#   120k decisions at this ratio plateau at 22-24 on the tuning seeds from 50k on
+#   (budget_120k), a ratio of 1 over the 40k decisions ends at 25.6 (update_to_data_1).
 tether_env/RigidTetherRetrieval-v0:
   n_timesteps: 40000
   n_envs: 4

@@ -5,7 +5,7 @@
 # The variants are written relative to the shipped entries. The variants that list
 # `reward_floor: null` ran before the reward floor (agents.vec_env.RewardFloor) was added: it
 # came from the runs' training logs (PPO's value loss at 5e7 on training episodes costing 2e4);
-# the shipped runs' learning curves are the test of the floor. The lr_linear ones ran with it.
+# the shipped runs' learning curves are the test of the floor. The others ran with it.
 tether_env/RigidTetherRetrieval-v0:
   ppo:
     without_floor:
@@ -49,6 +49,12 @@ tether_env/RigidTetherRetrieval-v0:
     without_floor_policy_warm_up:
       reward_floor: null
       use_sde_at_warmup: true
+    # With the floor, at about three times the shipped gradient steps: a longer run at the same
+    # update-to-data ratio (1 step per 4 decisions), or the shipped decisions at a ratio of 1.
+    budget_120k:
+      n_timesteps: 120000
+    update_to_data_1:
+      gradient_steps: 4
   td3:
     without_floor:
       reward_floor: null

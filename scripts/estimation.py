@@ -282,7 +282,7 @@ def run_scenario(
     model = make_model(scenario, env, process_std)
     runs = {kind: [] for kind in FILTER_KINDS}
     runs["filterpy_ukf"] = []
-    alarmed = {kind: [] for kind in FILTER_KINDS}
+    filters_by_kind = {kind: [] for kind in FILTER_KINDS}
     flights = []
     try:
         import filterpy  # noqa: F401
@@ -297,7 +297,7 @@ def run_scenario(
         for kind in FILTER_KINDS:
             filt = _make_filter(model, kind, quiet_std)
             runs[kind].append(run_filter(filt, model, record))
-            alarmed[kind].append(filt)
+            filters_by_kind[kind].append(filt)
         if has_filterpy and i < filterpy_seeds:
             peer_record = record if filterpy_steps is None else record.head(filterpy_steps)
             peer = run_filter(model.make_filterpy(), model, peer_record, filterpy=True)
@@ -312,8 +312,8 @@ def run_scenario(
     for kind, kind_runs in runs.items():
         if kind_runs:
             filters[kind]["consistency"] = consistency(kind_runs, flights, model.sizes)
-        if quiet_std is not None and kind in alarmed:
-            filters[kind]["alarm"] = alarm_summary(alarmed[kind], flights)
+        if quiet_std is not None and kind in filters_by_kind:
+            filters[kind]["alarm"] = alarm_summary(filters_by_kind[kind], flights)
     out = {
         "sensors": ESTIMATION_SCENARIOS[SCENARIOS[scenario][0]][1],
         "fault": ESTIMATION_SCENARIOS[SCENARIOS[scenario][0]][0],

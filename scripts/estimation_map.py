@@ -69,11 +69,20 @@ def ratio_text(entry: dict) -> str:
     return text + mark
 
 
+def _divergence_text(ours: dict, ekf: dict, test: dict) -> str:
+    """Divergences of both filters, then the seeds where only one of them diverged, and the
+    sign test's winner mark."""
+    return (
+        f"{ours['divergences']} / {ekf['divergences']} "
+        f"({test['only_ours']} / {test['only_reference']})" + DIVERGENCE_MARK[test["winner"]]
+    )
+
+
 def cell_table(results: dict, kind: str) -> str:
     """Markdown table: every cell's ratios of one SR-UKF kind, its and the EKF's ANEES,
     divergences, fallbacks and detection times, and the flights lost."""
     header = [
-        "cell", *METRIC_LABELS.values(), "ANEES post (S/E)", "div (S/E)", "fb (S/E)",
+        "cell", *METRIC_LABELS.values(), "ANEES post (S/E)", "div S/E (only S/E)", "fb (S/E)",
         "t_det s (S/E)", "missed (S/E)",
     ]  # fmt: skip
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -86,8 +95,7 @@ def cell_table(results: dict, kind: str) -> str:
                     f"{name} (lost {cell['flights_lost']})",
                     *(ratio_text(cell["ratios"][kind][m]) for m in METRIC_LABELS),
                     f"{_fmt(ours['anees']['post_fault'])} / {_fmt(ekf['anees']['post_fault'])}",
-                    f"{ours['divergences']} / {ekf['divergences']}"
-                    + DIVERGENCE_MARK[cell["divergence_tests"][kind]["winner"]],
+                    _divergence_text(ours, ekf, cell["divergence_tests"][kind]),
                     f"{ours['fallbacks']} / {ekf['fallbacks']}",
                     f"{_fmt(ours['t_detect_s']['median'])} / {_fmt(ekf['t_detect_s']['median'])}",
                     f"{ours['t_detect_s']['missed']} / {ekf['t_detect_s']['missed']}",
@@ -216,10 +224,11 @@ def report(results: dict, args) -> str:
         f"[{args.onset[0]:g}, {args.onset[1]:g}] s, {noise} process noise. "
         "Ratio = RMSE of the SR-UKF / RMSE of the EKF, pooled over the seeds in which neither "
         "diverged [bootstrap 95 % interval, paired by seed]; S: the SR-UKF is significantly "
-        "better, E: the EKF is. ANEES post-fault of the SR-UKF / the EKF. div: divergences (S "
-        "or E: significantly fewer, exact sign test on the seeds where only one filter "
-        "diverged). fb: the filters' numerical fallbacks. t_det: median detection time "
-        "after the onset (first estimated k < 0.5), missed: seeds without detection.",
+        "better, E: the EKF is. ANEES post-fault of the SR-UKF / the EKF. div: divergent seeds "
+        "of each filter, in brackets the seeds where only that filter diverged (S or E: "
+        "significantly fewer, exact sign test on those seeds). fb: the filters' numerical "
+        "fallbacks. t_det: median detection time after the onset (first estimated k < 0.5), "
+        "missed: seeds without detection.",
         "Where a filter wins significantly:",
         "\n".join(wins(results)),
     ]

@@ -11,9 +11,11 @@ innovations, the classical fault detector of a Kalman filter).
 The alarm latches: faults here are permanent. At the alarm ``alarm_covariance`` is added to the
 covariance, so that parameters learnt tightly under the quiet noise can move at once.
 
-Both covariances are tuned by maximum likelihood of the innovations
-(:func:`controllers.filters.tuning.tune_process_noise`): ``Q_quiet`` on training records of
-the nominal regime, ``Q_alert`` on records that contain the fault. See docs/filters.md.
+Both can be tuned with :func:`controllers.filters.tuning.tune_process_noise`. On the F-15
+(:meth:`controllers.f15.F15EstimationModel.make_alarmed_filter`) ``Q_alert`` is the maximum
+likelihood of the innovations over flights that contain the fault, ``Q_quiet`` that noise
+scaled by NEES matching on their pre-fault parts; docs/filters.md has the method and what it
+measures.
 """
 
 from collections import deque

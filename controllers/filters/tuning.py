@@ -128,10 +128,10 @@ def innovation_summary(
         if k > 0:
             filt.predict(record.inputs[k - 1])
         if not np.isnan(z).all():
-            summary = _update(filt, z, k)
-            log_likelihood += summary[0]
+            step_log_likelihood, m = _update(filt, z, k)
+            log_likelihood += step_log_likelihood
             nis += filt.nis
-            channels += summary[1]
+            channels += m
             updates += 1
         if nees_states is not None:
             error = (filt.x - truth[k])[states]

@@ -60,26 +60,27 @@ def _move_checkpoint(source: Path, target: Path) -> None:
             os.replace(source / name, target / name)
 
 
+def _promote_checkpoint(run: Path, promoted: str, stash: str) -> None:
+    """The checkpoint in ``run/promoted`` becomes the run's, the run's moves to ``run/stash``;
+    nothing without a checkpoint to promote."""
+    run = Path(run)
+    if not (run / promoted / "model.zip").exists():
+        return
+    _move_checkpoint(run, run / stash)
+    _move_checkpoint(run / promoted, run)
+    (run / promoted).rmdir()
+
+
 def ship_selected(run: Path) -> None:
     """End of training: the selected checkpoint (``selected/``) becomes the run's agent and the
     last one moves to ``last/``; nothing without a selected checkpoint."""
-    run = Path(run)
-    if not (run / SELECTED_DIR / "model.zip").exists():
-        return
-    _move_checkpoint(run, run / LAST_DIR)
-    _move_checkpoint(run / SELECTED_DIR, run)
-    (run / SELECTED_DIR).rmdir()
+    _promote_checkpoint(run, SELECTED_DIR, LAST_DIR)
 
 
 def restore_last_checkpoint(run: Path) -> None:
     """Undo :func:`ship_selected` before a training resumes: the last checkpoint back in the
     run directory, the selected one back in ``selected/``."""
-    run = Path(run)
-    if not (run / LAST_DIR / "model.zip").exists():
-        return
-    _move_checkpoint(run, run / SELECTED_DIR)
-    _move_checkpoint(run / LAST_DIR, run)
-    (run / LAST_DIR).rmdir()
+    _promote_checkpoint(run, LAST_DIR, SELECTED_DIR)
 
 
 def recorded_evaluation(run: str | Path) -> tuple[int, float]:

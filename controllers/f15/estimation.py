@@ -115,6 +115,14 @@ ALARM_FALSE_ALARM = 1e-4
 """The alarm's false-alarm probability per update of a consistent filter."""
 
 
+def _checked_std(value, name: str) -> np.ndarray:
+    """``value`` as process-noise standard deviations of the augmented state (N_AUGMENTED,)."""
+    std = np.asarray(value, dtype=float)
+    if std.shape != (N_AUGMENTED,) or not np.all(np.isfinite(std)) or np.any(std < 0):
+        raise ValueError(f"{name} must be {N_AUGMENTED} finite non-negative numbers, got {value!r}")
+    return std
+
+
 def to_filter_state(x):
     """Plant states (K, 19) to filter states (K, 16)."""
     x = np.atleast_2d(x)
@@ -172,11 +180,9 @@ class F15EstimationModel:
         action_input=False,
         process_std: Sequence[float] | None = None,
     ):
-        std = DEFAULT_PROCESS_STD if process_std is None else np.asarray(process_std, float)
-        if std.shape != (N_AUGMENTED,) or not np.all(np.isfinite(std)) or np.any(std < 0):
-            raise ValueError(
-                f"process_std must be {N_AUGMENTED} finite non-negative numbers, got {std!r}"
-            )
+        std = (
+            DEFAULT_PROCESS_STD if process_std is None else _checked_std(process_std, "process_std")
+        )
         self.plant, self.trim, self.dt = plant, trim, float(dt)
         self.action_input = action_input
         self.sensor_names = tuple(s.name for s in sensors)
@@ -254,12 +260,7 @@ class F15EstimationModel:
         (:class:`~controllers.filters.adaptive.InnovationTriggeredNoise`). At the alarm the
         covariance of the flight states is opened by the prior's and that of the fault
         parameters by :data:`FAULT_JUMP_STD`: a fault restarts what the filter had learnt."""
-        quiet = np.asarray(quiet_process_std, dtype=float)
-        if quiet.shape != (N_AUGMENTED,) or not np.all(np.isfinite(quiet)) or np.any(quiet < 0):
-            raise ValueError(
-                f"quiet_process_std must be {N_AUGMENTED} finite non-negative numbers, got "
-                f"{quiet_process_std!r}"
-            )
+        quiet = _checked_std(quiet_process_std, "quiet_process_std")
         opening = self.augmented.P0.copy()
         opening[N_FILTER_STATE:, N_FILTER_STATE:] = np.diag(FAULT_JUMP_STD**2)
         filt = self.make_filter(kind)

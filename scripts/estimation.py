@@ -16,6 +16,15 @@ Scenarios:
   surface commands), our model inside the SAS and, in the filters, its JSBSim-faithful twin
   (:data:`FAITHFUL_PRIOR`): model mismatch.
 
+Prior model and start: where the truth is our plant (A, B) the filters integrate it with its
+own RK4 step, so that before the fault their prior model is exact and a consistency test
+measures the filter and its noise, not the integrator (A_jsbsim keeps one step per period:
+model error is what that row measures). Each flight's filters start from one initial estimate
+drawn from the part of the prior the environment's start leaves unperturbed
+(:meth:`controllers.f15.F15EstimationModel.draw_initial_estimate`), so that the initial error
+has the prior's covariance, as the ANEES's χ² band assumes; on the trim, 4 of the 10 flight
+states a NEES counts would start exact and the ANEES at 0.6.
+
 Process noise: ``--tune`` fits the process noise of each row by maximum likelihood of the SR-UKF's
 innovations (:func:`controllers.filters.tuning.tune_process_noise`, one scale per block of
 :data:`controllers.f15.estimation.PROCESS_NOISE_GROUPS`) over whole training flights
@@ -80,8 +89,8 @@ with JSBSim as the truth it divides the pre-fault ANEES by about 5 before any tu
 TRAINING_SEEDS = (1000, 1001)
 """Seeds of the flights the process noise is tuned on; evaluation seeds must not meet them."""
 QUIET_SEEDS = tuple(range(1000, 1030))
-"""Training flights whose pre-fault parts scale the quiet regime's noise (the NEES of a flight
-is heavy-tailed: one flight of 30 has 4 times the mean)."""
+"""Training flights whose pre-fault parts scale the quiet regime's noise (30: a flight's steps
+are strongly correlated, so that its mean NEES scatters about as one χ² draw)."""
 PROCESS_NOISE_FILE = Path(__file__).with_name("estimation_process_noise.json")
 """The tuned process noise per row, written by ``--tune``."""
 TUNED_FILTER = "srukf"
@@ -107,16 +116,19 @@ def make_env(scenario: str, episode_time: float, onset=ESTIMATION_ONSET_S):
 
 def make_model(scenario: str, env, process_std=None):
     """The filters' model of a row's environment, with process noise ``process_std``: the
-    environment's plant, or for :data:`FAITHFUL_PRIOR` rows its JSBSim-faithful twin (the
-    trim, the SAS and the fault stay the environment's)."""
-    from controllers.f15 import F15EstimationModel
+    environment's plant, integrated with its own RK4 step where it is the truth (so that the
+    prior is exact before the fault), or for :data:`FAITHFUL_PRIOR` rows its JSBSim-faithful
+    twin in one step per period (the trim, the SAS and the fault stay the environment's)."""
+    from controllers.f15 import F15EstimationModel, truth_substeps
     from tether_env.physics.f15 import F15Params, F15Plant
 
-    plant = env.plant
+    plant, substeps = env.plant, truth_substeps(env)
     if scenario in FAITHFUL_PRIOR:
-        plant = F15Plant(F15Params.jsbsim_faithful())
+        plant, substeps = F15Plant(F15Params.jsbsim_faithful()), 1
     suite = env.config["sensors"]
-    return F15EstimationModel(plant, suite, env.trim, dt=env.dt, process_std=process_std)
+    return F15EstimationModel(
+        plant, suite, env.trim, dt=env.dt, process_std=process_std, substeps=substeps
+    )
 
 
 def load_process_noise(
@@ -141,7 +153,7 @@ def training_records(scenario: str, seeds, episode_time: float, *, pre_fault: bo
     """The filters' model of a row and one training record per seed, each flight flown with
     the excitation SAS, its measurements as the filters read them and its true augmented
     state; with ``pre_fault`` only the part before the fault's onset."""
-    from controllers.f15 import ExcitationSAS, fly
+    from controllers.f15 import ExcitationSAS, fly, initial_estimate
     from controllers.filters.tuning import TrainingRecord
 
     env = make_env(scenario, episode_time)
@@ -155,7 +167,8 @@ def training_records(scenario: str, seeds, episode_time: float, *, pre_fault: bo
         pairs = zip(flight.observations, flight.fresh, strict=True)
         measurements = np.array([model.measurement(o, f) for o, f in pairs])
         truth = model.truth(flight.states, flight.params)
-        records.append(TrainingRecord(flight.commands, measurements, truth))
+        start = initial_estimate(model, seed)
+        records.append(TrainingRecord(flight.commands, measurements, truth, start))
     return model, records
 
 
@@ -275,7 +288,14 @@ def run_scenario(
     noise (the alert noise throughout). ``process_std``: the filters' process noise (default:
     the model's); ``quiet_std``: the quiet regime's, which makes every filter of ours switch
     to ``process_std`` at its fault alarm (None: no switch)."""
-    from controllers.f15 import FILTER_KINDS, ExcitationSAS, fly, run_filter, summarise_runs
+    from controllers.f15 import (
+        FILTER_KINDS,
+        ExcitationSAS,
+        fly,
+        initial_estimate,
+        run_filter,
+        summarise_runs,
+    )
 
     env = make_env(scenario, episode_time, onset)
     suite = env.config["sensors"]
@@ -294,17 +314,21 @@ def run_scenario(
     for i, seed in enumerate(seeds):
         record = fly(env, seed, ExcitationSAS(env.plant, env.trim, suite, dt=env.dt))
         flights.append(record)
+        start = initial_estimate(model, seed)
         for kind in FILTER_KINDS:
             filt = _make_filter(model, kind, quiet_std)
+            filt.x = start
             runs[kind].append(run_filter(filt, model, record))
             filters_by_kind[kind].append(filt)
         if has_filterpy and i < filterpy_seeds:
             peer_record = record if filterpy_steps is None else record.head(filterpy_steps)
-            peer = run_filter(model.make_filterpy(), model, peer_record, filterpy=True)
+            peer = run_filter(model.make_filterpy(start), model, peer_record, filterpy=True)
             runs["filterpy_ukf"].append(peer)
             same_noise = runs["srukf"][-1]
             if quiet_std is not None:
-                same_noise = run_filter(model.make_filter("srukf"), model, peer_record)
+                plain = model.make_filter("srukf")
+                plain.x = start
+                same_noise = run_filter(plain, model, peer_record)
             ours = same_noise.estimates[: len(peer_record.t)]
             scale = np.maximum(1.0, np.abs(ours))
             agreement.append(float(np.nanmax(np.abs(peer.estimates - ours) / scale)))

@@ -218,13 +218,19 @@ def test_process_noise_argument_sets_q_and_is_checked(flight):
         F15EstimationModel(env.plant, env.config["sensors"], env.trim, process_std=std[:-1])
 
 
-def test_prior_is_the_environments_start_distribution():
+@pytest.fixture(scope="module")
+def starts():
+    """The model of scenario A's environment and 2000 of its drawn start states."""
+    env = F15FaultEnv(episode_time=0.1)
+    model = F15EstimationModel(env.plant, env.config["sensors"], env.trim)
+    return model, np.array([env.reset(seed=seed)[1]["state"] for seed in range(2000)])
+
+
+def test_prior_is_the_environments_start_distribution(starts):
     """The flight-state block of P0 against the covariance of 2000 drawn starts: within the
     Monte Carlo error where the start is perturbed (u and w move together along the trim
     velocity), and no smaller than the spread where it is exact."""
-    env = F15FaultEnv(episode_time=0.1)
-    model = F15EstimationModel(env.plant, env.config["sensors"], env.trim)
-    starts = np.array([env.reset(seed=seed)[1]["state"] for seed in range(2000)])
+    model, starts = starts
     deviations = to_filter_state(starts) - model.augmented.x0[:N_FILTER_STATE]
     sample = np.cov(deviations.T)
     P0 = model.augmented.P0[:N_FILTER_STATE, :N_FILTER_STATE]
@@ -239,6 +245,52 @@ def test_prior_is_the_environments_start_distribution():
     assert P0[1, 3] / np.sqrt(P0[1, 1] * P0[3, 3]) > 0.99
     exact = [0, 2, 6]  # altitude, v, heading
     assert np.all(np.diag(sample)[exact] <= np.diag(P0)[exact])
+
+
+def test_drawn_initial_estimates_give_the_initial_error_the_prior_covariance(starts):
+    """Over 2000 starts, the NEES of the 10 flight states at the start has mean n = 10 when
+    each estimate is drawn (the error is then distributed with covariance P0), and 6 from the
+    trim (the start perturbs 6 directions). Its variance is at most 2 per state, so 5 standard
+    errors of the mean are 0.4."""
+    from controllers.f15.flights import NEES_STATES
+
+    model, starts = starts
+    rng = np.random.default_rng(7)
+    drawn = np.array([model.draw_initial_estimate(rng) for _ in starts])
+    P = model.augmented.P0[np.ix_(NEES_STATES, NEES_STATES)]
+
+    def mean_nees(estimates):
+        errors = (to_filter_state(starts) - estimates[:, :N_FILTER_STATE])[:, NEES_STATES]
+        return np.mean(np.einsum("ki,ij,kj->k", errors, np.linalg.inv(P), errors))
+
+    assert mean_nees(drawn) == pytest.approx(NEES_STATES.size, abs=0.4)
+    assert mean_nees(np.tile(model.augmented.x0, (len(starts), 1))) == pytest.approx(6.0, abs=0.4)
+    # The fault parameters are drawn from their prior too (the truth starts on the nominal).
+    parameters = drawn[:, N_FILTER_STATE:] - model.augmented.x0[N_FILTER_STATE:]
+    np.testing.assert_allclose(
+        np.var(parameters, axis=0), np.diag(model.augmented.P0)[N_FILTER_STATE:], rtol=0.2
+    )
+
+
+def test_substeps_integrate_as_the_truth_plant(flight):
+    """``substeps=2`` predicts with two RK4 steps of dt / 2: the environment's own step."""
+    model, record = flight
+    env = F15FaultEnv(episode_time=0.1)
+    fine = F15EstimationModel(env.plant, env.config["sensors"], env.trim, substeps=2)
+    x, u = record.states[5], record.commands[5]
+    p = env.plant.nominal_parameters
+    expected = env.plant.step(env.plant.step(x, u, p, 0.01), u, p, 0.01)
+    Z = model.truth(x[None], p[None])
+    np.testing.assert_allclose(
+        fine.augmented.fx(Z, u)[0, :N_FILTER_STATE],
+        to_filter_state(expected)[0],
+        rtol=1e-12,
+        atol=1e-12,
+    )
+    assert not np.allclose(model.augmented.fx(Z, u), fine.augmented.fx(Z, u), rtol=1e-12, atol=0)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="substeps"):
+            F15EstimationModel(env.plant, env.config["sensors"], env.trim, substeps=bad)
 
 
 @pytest.mark.slow

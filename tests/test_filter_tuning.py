@@ -246,3 +246,23 @@ def test_the_nees_criterion_needs_states_and_truth():
         tune_process_noise(
             track_filter, [with_truth], Q_TRACK, [[0], [1]], criterion="nees", nees_states=[0]
         )
+
+
+def test_a_records_initial_estimate_is_where_its_filter_starts():
+    """The same record run by a filter built at X0 with the record's initial estimate, and by
+    one built at that estimate: the same likelihood, NIS and NEES."""
+    record = track_record(3, 50)
+    start = np.array([0.3, -0.2])
+    moved = TrainingRecord(record.inputs, record.measurements, record.truth, start)
+    built_there = ExtendedKalmanFilter(
+        lambda X, u: X @ F_TRACK.T,
+        lambda X: X @ H_TRACK.T,
+        Q_TRACK,
+        R_TRACK,
+        start,
+        P0_TRACK,
+        jacobians=(lambda x, u: F_TRACK, lambda x: H_TRACK),
+    )
+    expected = innovation_summary(built_there, record, [0, 1])
+    summary = innovation_summary(track_filter(Q_TRACK), moved, [0, 1])
+    assert summary == expected

@@ -91,6 +91,9 @@ def test_before_the_alarm_it_is_the_filter_it_wraps():
         kalman(Q_TRUE),
         InnovationTriggeredNoise(kalman(10 * Q_TRUE), Q_TRUE, 100 * Q_TRUE, window=5),
     )
+    # A start set on the wrapper is the wrapped filter's.
+    plain.x = wrapped.x = np.array([0.3, -0.1])
+    assert wrapped.filter.x is wrapped.x
     run(plain, zs)
     run(wrapped, zs)
     assert not wrapped.alarmed

@@ -33,8 +33,10 @@ from controllers.f15.flights import (
     FlightRecord,
     Manoeuvre,
     fly,
+    initial_estimate,
     run_filter,
     summarise_runs,
+    truth_substeps,
 )
 from controllers.f15.linear import (
     N_REDUCED,
@@ -69,10 +71,12 @@ __all__ = [
     "euler_state_derivative",
     "fault_onset",
     "fly",
+    "initial_estimate",
     "linearise",
     "run_filter",
     "srukf_factory",
     "summarise_runs",
     "to_filter_state",
     "to_plant_state",
+    "truth_substeps",
 ]

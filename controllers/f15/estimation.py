@@ -5,8 +5,8 @@ dropped: nothing depends on them) together with the effective-deflection gain ``
 ``b`` of both stabilator halves, which follow random walks in an augmented state
 (:func:`controllers.filters.augment_with_parameters`). The prior model propagates with one RK4
 step of :class:`~tether_env.physics.f15.F15Plant` over the 0.02 s control period (the truth
-takes two of 0.01 s) and measures with the plant's own measurement function, restricted to the
-channels of a sensor suite.
+takes two of 0.01 s; ``substeps=2`` does the same) and measures with the plant's own
+measurement function, restricted to the channels of a sensor suite.
 
 Euler angles rather than the quaternion: sigma points and EKF perturbations of a quaternion leave
 the unit sphere, and its covariance is singular along the norm. The conversions below are
@@ -105,6 +105,9 @@ _INITIAL_STD = np.array(
      0.001 * _DEG, *(0.5 * _DEG / np.sqrt(3),) * 3, 1e-3, 1e-3, *(0.01 * _DEG,) * 4]
 )  # fmt: skip
 _INITIAL_PARAMETER_STD = np.array([0.02, 0.02, 0.05 * _DEG, 0.05 * _DEG])
+_START_PERTURBED = np.array([4, 5, 7, 8, 9])
+"""Flight states the environment's start draws around the trim (roll, pitch, body rates; and
+the airspeed, the rank-one velocity block): in every other direction it starts on the trim."""
 FAULT_JUMP_STD = 10.0 * _INITIAL_PARAMETER_STD
 """Standard deviation of a fault's jump of k and b (0.2 and 0.5°) that a fault alarm opens the
 parameters' covariance to (:meth:`F15EstimationModel.make_alarmed_filter`); the parameter
@@ -160,6 +163,10 @@ class F15EstimationModel:
         Process-noise standard deviation per 0.02 s step of each augmented state (Q is its
         square on the diagonal); default :data:`DEFAULT_PROCESS_STD`. Tuned values come from
         :func:`controllers.filters.tuning.tune_process_noise` on training flights.
+    substeps : int
+        RK4 steps per filter step: 1 (the default) predicts over ``dt`` in one step; 2 at
+        ``dt = 0.02`` integrates as the environment's truth plant does (two steps of 0.01 s),
+        so that on that plant the prior model is exact.
 
     Attributes
     ----------
@@ -179,11 +186,15 @@ class F15EstimationModel:
         dt: float = 0.02,
         action_input=False,
         process_std: Sequence[float] | None = None,
+        substeps: int = 1,
     ):
         std = (
             DEFAULT_PROCESS_STD if process_std is None else _checked_std(process_std, "process_std")
         )
+        if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
         self.plant, self.trim, self.dt = plant, trim, float(dt)
+        self.substeps = int(substeps)
         self.action_input = action_input
         self.sensor_names = tuple(s.name for s in sensors)
         columns = sensor_truth(np.arange(13))
@@ -216,8 +227,10 @@ class F15EstimationModel:
     def _propagate(self, X, u, theta):
         if self.action_input:
             u = action_to_command(np.clip(np.asarray(u, dtype=float), -1.0, 1.0), self.plant)
-        x = to_plant_state(X)
-        return to_filter_state(self.plant.step(x, u, self._full_parameters(theta), self.dt))
+        x, p = to_plant_state(X), self._full_parameters(theta)
+        for _ in range(self.substeps):
+            x = self.plant.step(x, u, p, self.dt / self.substeps)
+        return to_filter_state(x)
 
     def _measure(self, X, theta):
         x = to_plant_state(X)
@@ -227,6 +240,24 @@ class F15EstimationModel:
              out["specific_force"]]
         )  # fmt: skip
         return y[:, self.channels]
+
+    def draw_initial_estimate(self, rng: np.random.Generator) -> np.ndarray:
+        """An initial estimate (N_AUGMENTED,) for a Monte Carlo consistency test: the prior's
+        mean plus a draw from the part of P0 the environment's start leaves unperturbed.
+
+        The start perturbs only :data:`_START_PERTURBED` and the airspeed. An estimate on the
+        trim is therefore exact in the other directions of the 10 flight states a NEES counts
+        (altitude, heading, the velocity across the trim's), whatever P0 says there: the
+        expected NEES of the first step is 6, not 10, for any filter right about the rest.
+        With this draw the initial error is distributed with covariance P0, as the test
+        assumes."""
+        P0 = self.augmented.P0
+        variance = np.diag(P0).copy()
+        variance[_START_PERTURBED] = 0.0
+        # The velocity block is c² I plus the airspeed's rank-one term: c² is its least
+        # eigenvalue (also for a prior scaled as a whole).
+        variance[1:4] = np.linalg.eigvalsh(P0[1:4, 1:4])[0]
+        return self.augmented.x0 + np.sqrt(variance) * rng.standard_normal(N_AUGMENTED)
 
     def make_filter(self, kind: str, Q: np.ndarray | None = None) -> KalmanFilterBase:
         """A fresh filter of one of :data:`FILTER_KINDS` on this model (NaN rows skipped),
@@ -273,8 +304,9 @@ class F15EstimationModel:
             alarm_covariance=opening,
         )
 
-    def make_filterpy(self):
-        """FilterPy's UKF on the same model (α = 1, β = 2, κ = 0), one model call per point."""
+    def make_filterpy(self, x0: np.ndarray | None = None):
+        """FilterPy's UKF on the same model (α = 1, β = 2, κ = 0), one model call per point,
+        from the initial estimate ``x0`` (default: the prior's mean)."""
         from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
         model = self.augmented
@@ -287,7 +319,8 @@ class F15EstimationModel:
             fx=lambda z, dt, u: model.fx(z[None], u)[0],
             points=points,
         )
-        reference.x, reference.P = model.x0.copy(), model.P0.copy()
+        reference.x = np.array(model.x0 if x0 is None else x0, dtype=float)
+        reference.P = model.P0.copy()
         reference.Q, reference.R = model.Q.copy(), self.R.copy()
         # FilterPy's update uses the sigma points of the last predict; before the first one,
         # draw them from the prior (as our filters do at every update).

@@ -14,8 +14,10 @@ A :class:`Cell` is one combination of four axes, each with three levels:
 - ``fault``: the left stabilator's fault (:data:`tether_env.scenarios.F15_FAULTS`).
 
 Each seed of a cell is flown once and every filter of :data:`MAP_FILTERS` runs on that record
-(common random numbers), so the comparison is paired by seed. :func:`run_seed` does one seed,
-:func:`summarise_cell` the figures of a cell, :func:`run_map` a list of cells on a pool.
+from one drawn initial estimate (:func:`~controllers.f15.flights.initial_estimate`), with a
+prior model integrated as the truth is (common random numbers), so the comparison is paired by
+seed. :func:`run_seed` does one seed, :func:`summarise_cell` the figures of a cell,
+:func:`run_map` a list of cells on a pool.
 """
 
 import copy
@@ -38,8 +40,10 @@ from controllers.f15.flights import (
     FlightRecord,
     Manoeuvre,
     fly,
+    initial_estimate,
     run_filter,
     summarise_runs,
+    truth_substeps,
 )
 from controllers.threads import pin_single_thread
 from tether_env.envs.f15_fault import F15FaultEnv
@@ -207,7 +211,12 @@ def _cell_setup(
     suite = env.config["sensors"]
     read = [i for i, s in enumerate(suite) if cell.sensors != "air_data" or s.name in AIR_DATA]
     model = F15EstimationModel(
-        env.plant, [suite[i] for i in read], env.trim, dt=env.dt, process_std=process_std
+        env.plant,
+        [suite[i] for i in read],
+        env.trim,
+        dt=env.dt,
+        process_std=process_std,
+        substeps=truth_substeps(env),
     )
     scale = UNCERTAINTY_SCALES[cell.uncertainty]
     # A copy of the model whose prior is s² times the model's: its make_filter builds every
@@ -242,9 +251,11 @@ def run_seed(
     )
     record = fly(env, seed, sas)
     seen = _restricted(record, sensors, columns)
-    runs = {}
+    runs, start = {}, initial_estimate(model, seed)
     for kind in MAP_FILTERS:
-        run = run_filter(model.make_filter(kind), model, seen)
+        filt = model.make_filter(kind)
+        filt.x = start
+        run = run_filter(filt, model, seen)
         run.std = None  # not summarised: dropped to keep what the workers send back small
         runs[kind] = run
     out = env.plant.outputs(record.states[1:], record.commands, record.params[1:])

@@ -135,6 +135,15 @@ class InnovationTriggeredNoise:
                 self.filter.P = self.filter.P + self._alarm_covariance
         self._updates += 1
 
+    @property
+    def x(self) -> np.ndarray:
+        """The wrapped filter's state estimate (settable, as on the filter)."""
+        return self.filter.x
+
+    @x.setter
+    def x(self, value: np.ndarray) -> None:
+        self.filter.x = value
+
     def __getattr__(self, name: str):
         # Only reached for names this wrapper does not define: the wrapped filter's.
         if name == "filter":

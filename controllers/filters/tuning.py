@@ -47,11 +47,15 @@ class TrainingRecord:
     truth : ndarray, shape (T + 1, n), optional
         The true state at each measurement (a simulated record): the NEES criterion compares
         the estimate after each step with it.
+    initial_estimate : ndarray, shape (n,), optional
+        The filter's estimate before ``measurements[0]`` (default: the one it was built with),
+        as a Monte Carlo test draws it from the prior for each record.
     """
 
     inputs: Sequence
     measurements: np.ndarray
     truth: np.ndarray | None = None
+    initial_estimate: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,8 @@ def innovation_summary(
                 f"truth must have one row per measurement ({len(record.measurements)}), "
                 f"got {truth.shape[0]}"
             )
+    if record.initial_estimate is not None:
+        filt.x = record.initial_estimate
     for k, z in enumerate(np.asarray(record.measurements, dtype=float)):
         if k > 0:
             filt.predict(record.inputs[k - 1])

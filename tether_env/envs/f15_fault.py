@@ -29,6 +29,7 @@ from tether_env.sensors import SensorBank
 __all__ = [
     "ACTION_WEIGHT",
     "END_CODE",
+    "PHYSICS_DT",
     "TERMINATION_REASONS",
     "TRACKING_ERROR_SCALE",
     "TRACKING_ERROR_WEIGHT",
@@ -43,7 +44,8 @@ TERMINATION_REASONS = (*REASONS, EPISODE_END)
 END_CODE = len(REASONS)
 
 _DEG = np.pi / 180.0
-_PHYSICS_DT = 0.01
+PHYSICS_DT = 0.01
+"""Step (s) of the RK4 steps the plant is integrated with, several per control period."""
 DEFAULT_FAULTS = ({"kind": "locked", "target": "stabilator_left", "onset": (10.0, 20.0)},)
 # The reward's normalised tracking errors (roll, pitch, altitude, airspeed, beta, p, q, r), their
 # weights and the action weight: public, so that controllers can be designed on the same cost.
@@ -498,7 +500,7 @@ class F15FaultEnv(gym.Env):
     def _advance(self, u, p):
         """Truth state and measurement truth one control period after :attr:`x`, with the
         physical control u held and the fault parameters p."""
-        return self.plant.advance(self.x, u, p, _PHYSICS_DT, round(self.dt / _PHYSICS_DT))
+        return self.plant.advance(self.x, u, p, PHYSICS_DT, round(self.dt / PHYSICS_DT))
 
     def render(self):
         if self.render_mode is None:

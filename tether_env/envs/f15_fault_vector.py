@@ -11,8 +11,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from tether_env.envs.f15_fault import (  # the step functions both environments share
-    _PHYSICS_DT,
     _PRIVILEGED,
+    PHYSICS_DT,
     TERMINATION_REASONS,
     F15FaultEnv,
     _checked_actions,
@@ -168,7 +168,7 @@ class F15FaultVectorEnv(VectorEnv):
             self.single_observation_space, num_envs
         )
         self._needs_reset = np.zeros(num_envs, dtype=bool)
-        self._substeps = round(first.dt / _PHYSICS_DT)
+        self._substeps = round(first.dt / PHYSICS_DT)
         self._all_rows = np.arange(num_envs)
         self._x = np.zeros((num_envs, len(STATE_NAMES)))
         self._p = np.zeros((num_envs, len(PARAMETER_NAMES)))
@@ -310,7 +310,7 @@ class F15FaultVectorEnv(VectorEnv):
         """
         envs, first = self.envs, self.envs[0]
         u = _to_command(actions, first._step_constants.command_scales)
-        x, y = self.plant.advance(self._x[select], u, self._p[select], _PHYSICS_DT, self._substeps)
+        x, y = self.plant.advance(self._x[select], u, self._p[select], PHYSICS_DT, self._substeps)
         self._x[select] = x
         steps = self._steps[select] + 1
         self._steps[select] = steps

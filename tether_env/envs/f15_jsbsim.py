@@ -72,7 +72,7 @@ raises.
 
 import numpy as np
 
-from tether_env.envs.f15_fault import _PHYSICS_DT, F15FaultEnv, command_to_action
+from tether_env.envs.f15_fault import PHYSICS_DT, F15FaultEnv, command_to_action
 from tether_env.physics.f15 import F15Plant, euler_from_quaternion, quaternion_from_euler
 
 __all__ = [
@@ -224,9 +224,7 @@ class JSBSimF15:
         K: aileron (rad) per rad of stabilator differential, equal in roll acceleration.
     """
 
-    def __init__(
-        self, plant: F15Plant, trim, dt: float = _PHYSICS_DT, integrator=ADAMS_BASHFORTH_3
-    ):
+    def __init__(self, plant: F15Plant, trim, dt: float = PHYSICS_DT, integrator=ADAMS_BASHFORTH_3):
         self.plant, self.dt, self.integrator = plant, float(dt), integrator
         left, right, aileron = _roll_acceleration_per_deflection(plant, trim)
         self.equivalent_aileron = float((left - right) / (2.0 * aileron))
@@ -308,7 +306,7 @@ class JSBSimF15FaultEnv(F15FaultEnv):
 
     def __init__(self, *args, integrator=ADAMS_BASHFORTH_3, **kwargs):
         super().__init__(*args, **kwargs)
-        self.truth = JSBSimF15(self.plant, self.trim, _PHYSICS_DT, integrator)
+        self.truth = JSBSimF15(self.plant, self.trim, PHYSICS_DT, integrator)
 
     def _start(self, x):
         return self.truth.reset(x)

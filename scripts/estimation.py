@@ -119,10 +119,10 @@ def make_model(scenario: str, env, process_std=None):
     environment's plant, integrated with its own RK4 step where it is the truth (so that the
     prior is exact before the fault), or for :data:`FAITHFUL_PRIOR` rows its JSBSim-faithful
     twin in one step per period (the trim, the SAS and the fault stay the environment's)."""
-    from controllers.f15 import F15EstimationModel, truth_substeps
+    from controllers.f15 import F15EstimationModel
     from tether_env.physics.f15 import F15Params, F15Plant
 
-    plant, substeps = env.plant, truth_substeps(env)
+    plant, substeps = env.plant, env.physics_substeps
     if scenario in FAITHFUL_PRIOR:
         plant, substeps = F15Plant(F15Params.jsbsim_faithful()), 1
     suite = env.config["sensors"]
@@ -241,11 +241,12 @@ def tune_quiet_scale(scenario: str, seeds, episode_time: float, process_std, max
     }
 
 
-def _make_filter(model, kind: str, quiet_std):
-    """A filter of the row: on switched noise when ``quiet_std`` is given."""
+def _make_filter(model, kind: str, quiet_std, x0):
+    """A filter of the row from the initial estimate ``x0``: on switched noise when
+    ``quiet_std`` is given."""
     if quiet_std is None:
-        return model.make_filter(kind)
-    return model.make_alarmed_filter(kind, quiet_std)
+        return model.make_filter(kind, x0=x0)
+    return model.make_alarmed_filter(kind, quiet_std, x0=x0)
 
 
 def alarm_summary(filters, records) -> dict:
@@ -316,8 +317,7 @@ def run_scenario(
         flights.append(record)
         start = initial_estimate(model, seed)
         for kind in FILTER_KINDS:
-            filt = _make_filter(model, kind, quiet_std)
-            filt.x = start
+            filt = _make_filter(model, kind, quiet_std, start)
             runs[kind].append(run_filter(filt, model, record))
             filters_by_kind[kind].append(filt)
         if has_filterpy and i < filterpy_seeds:
@@ -326,8 +326,7 @@ def run_scenario(
             runs["filterpy_ukf"].append(peer)
             same_noise = runs["srukf"][-1]
             if quiet_std is not None:
-                plain = model.make_filter("srukf")
-                plain.x = start
+                plain = model.make_filter("srukf", x0=start)
                 same_noise = run_filter(plain, model, peer_record)
             ours = same_noise.estimates[: len(peer_record.t)]
             scale = np.maximum(1.0, np.abs(ours))

@@ -273,10 +273,14 @@ def test_drawn_initial_estimates_give_the_initial_error_the_prior_covariance(sta
 
 
 def test_substeps_integrate_as_the_truth_plant(flight):
-    """``substeps=2`` predicts with two RK4 steps of dt / 2: the environment's own step."""
+    """``substeps=env.physics_substeps`` (2) predicts with two RK4 steps of dt / 2: the
+    environment's own step."""
     model, record = flight
     env = F15FaultEnv(episode_time=0.1)
-    fine = F15EstimationModel(env.plant, env.config["sensors"], env.trim, substeps=2)
+    assert env.physics_substeps == 2
+    fine = F15EstimationModel(
+        env.plant, env.config["sensors"], env.trim, substeps=env.physics_substeps
+    )
     x, u = record.states[5], record.commands[5]
     p = env.plant.nominal_parameters
     expected = env.plant.step(env.plant.step(x, u, p, 0.01), u, p, 0.01)
@@ -291,6 +295,18 @@ def test_substeps_integrate_as_the_truth_plant(flight):
     for bad in (0, 1.5, True):
         with pytest.raises(ValueError, match="substeps"):
             F15EstimationModel(env.plant, env.config["sensors"], env.trim, substeps=bad)
+
+
+def test_filters_start_from_the_initial_estimate_they_are_given(flight):
+    model, _ = flight
+    start = model.draw_initial_estimate(np.random.default_rng(0))
+    quiet = 1e-3 * DEFAULT_PROCESS_STD
+    for filt in (
+        model.make_filter("ekf", x0=start),
+        model.make_alarmed_filter("srukf", quiet, x0=start),
+    ):
+        np.testing.assert_array_equal(filt.x, start)
+    np.testing.assert_array_equal(model.make_filter("ukf").x, model.augmented.x0)
 
 
 @pytest.mark.slow

@@ -36,7 +36,6 @@ from controllers.f15.flights import (
     initial_estimate,
     run_filter,
     summarise_runs,
-    truth_substeps,
 )
 from controllers.f15.linear import (
     N_REDUCED,
@@ -78,5 +77,4 @@ __all__ = [
     "summarise_runs",
     "to_filter_state",
     "to_plant_state",
-    "truth_substeps",
 ]

@@ -259,9 +259,12 @@ class F15EstimationModel:
         variance[1:4] = np.linalg.eigvalsh(P0[1:4, 1:4])[0]
         return self.augmented.x0 + np.sqrt(variance) * rng.standard_normal(N_AUGMENTED)
 
-    def make_filter(self, kind: str, Q: np.ndarray | None = None) -> KalmanFilterBase:
+    def make_filter(
+        self, kind: str, Q: np.ndarray | None = None, x0: np.ndarray | None = None
+    ) -> KalmanFilterBase:
         """A fresh filter of one of :data:`FILTER_KINDS` on this model (NaN rows skipped),
-        with the model's process noise or ``Q`` (20 x 20)."""
+        with the model's process noise or ``Q`` (20 x 20), from the prior's mean or the
+        initial estimate ``x0`` (20,)."""
         options: dict[str, Any] = {"missing": "skip"}
         if kind == "srukf":
             cls = SquareRootUKF
@@ -276,6 +279,8 @@ class F15EstimationModel:
         filt = self.augmented.make_filter(cls, self.R, **options)
         if Q is not None:
             filt.Q = Q
+        if x0 is not None:
+            filt.x = x0
         return filt
 
     def make_alarmed_filter(
@@ -285,16 +290,18 @@ class F15EstimationModel:
         *,
         window: int = ALARM_WINDOW,
         false_alarm: float = ALARM_FALSE_ALARM,
+        x0: np.ndarray | None = None,
     ) -> InnovationTriggeredNoise:
         """A filter of :meth:`make_filter` on the process noise ``quiet_process_std`` (20,)
         until a χ² test of its innovations alarms, then on the model's own
         (:class:`~controllers.filters.adaptive.InnovationTriggeredNoise`). At the alarm the
         covariance of the flight states is opened by the prior's and that of the fault
-        parameters by :data:`FAULT_JUMP_STD`: a fault restarts what the filter had learnt."""
+        parameters by :data:`FAULT_JUMP_STD`: a fault restarts what the filter had learnt.
+        ``x0``: the initial estimate, as for :meth:`make_filter`."""
         quiet = _checked_std(quiet_process_std, "quiet_process_std")
         opening = self.augmented.P0.copy()
         opening[N_FILTER_STATE:, N_FILTER_STATE:] = np.diag(FAULT_JUMP_STD**2)
-        filt = self.make_filter(kind)
+        filt = self.make_filter(kind, x0=x0)
         return InnovationTriggeredNoise(
             filt,
             np.diag(quiet**2),

@@ -21,7 +21,7 @@ from controllers.f15.estimation import (
     F15EstimationModel,
 )
 from tether_env.envs.episode_end import ended_in_loss
-from tether_env.envs.f15_fault import PHYSICS_DT, action_to_command, command_to_action
+from tether_env.envs.f15_fault import action_to_command, command_to_action
 from tether_env.physics.f15 import F15Plant, euler_from_quaternion_analytic
 from tether_env.physics.f15_sensors import sensor_layout
 
@@ -35,7 +35,6 @@ __all__ = [
     "initial_estimate",
     "run_filter",
     "summarise_runs",
-    "truth_substeps",
 ]
 
 _DEG = np.pi / 180.0
@@ -220,12 +219,6 @@ def initial_estimate(model: F15EstimationModel, seed: int) -> np.ndarray:
     stream of the seed independent of the environment's."""
     stream = np.random.SeedSequence(seed, spawn_key=(INITIAL_ESTIMATE_STREAM,))
     return model.draw_initial_estimate(np.random.default_rng(stream))
-
-
-def truth_substeps(env) -> int:
-    """RK4 steps an :class:`~tether_env.envs.f15_fault.F15FaultEnv` takes per control period:
-    the ``substeps`` that makes the filters' prior integrate its plant exactly."""
-    return round(env.dt / PHYSICS_DT)
 
 
 @dataclass

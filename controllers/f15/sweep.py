@@ -43,7 +43,6 @@ from controllers.f15.flights import (
     initial_estimate,
     run_filter,
     summarise_runs,
-    truth_substeps,
 )
 from controllers.threads import pin_single_thread
 from tether_env.envs.f15_fault import F15FaultEnv
@@ -216,7 +215,7 @@ def _cell_setup(
         env.trim,
         dt=env.dt,
         process_std=process_std,
-        substeps=truth_substeps(env),
+        substeps=env.physics_substeps,
     )
     scale = UNCERTAINTY_SCALES[cell.uncertainty]
     # A copy of the model whose prior is s² times the model's: its make_filter builds every
@@ -253,9 +252,7 @@ def run_seed(
     seen = _restricted(record, sensors, columns)
     runs, start = {}, initial_estimate(model, seed)
     for kind in MAP_FILTERS:
-        filt = model.make_filter(kind)
-        filt.x = start
-        run = run_filter(filt, model, seen)
+        run = run_filter(model.make_filter(kind, x0=start), model, seen)
         run.std = None  # not summarised: dropped to keep what the workers send back small
         runs[kind] = run
     out = env.plant.outputs(record.states[1:], record.commands, record.params[1:])

@@ -315,7 +315,7 @@ class F15FaultEnv(gym.Env):
     reset) and ``termination_reason`` (None while flying, ``"episode_end"`` at the end, or why
     control was lost), the keys the tether
     environments also report. The fault state is updated at each 50 Hz step; physics is RK4 at
-    100 Hz.
+    100 Hz (``physics_substeps`` steps of :data:`PHYSICS_DT` per step).
 
     ## Errors and fallbacks
 
@@ -373,6 +373,8 @@ class F15FaultEnv(gym.Env):
                 f"no trim at {altitude_ft} ft, {airspeed_fps} ft/s: {self.trim.message}"
             )
         self.dt = 0.02
+        # What a model must take to integrate this plant exactly (the filters' substeps).
+        self.physics_substeps = round(self.dt / PHYSICS_DT)
         episode_time = real_number(episode_time, "episode_time", low=self.dt)
         crash_penalty = real_number(crash_penalty, "crash_penalty", low=0.0)
         self.n_steps = round(episode_time / self.dt)  # steps per episode
@@ -500,7 +502,7 @@ class F15FaultEnv(gym.Env):
     def _advance(self, u, p):
         """Truth state and measurement truth one control period after :attr:`x`, with the
         physical control u held and the fault parameters p."""
-        return self.plant.advance(self.x, u, p, PHYSICS_DT, round(self.dt / PHYSICS_DT))
+        return self.plant.advance(self.x, u, p, PHYSICS_DT, self.physics_substeps)
 
     def render(self):
         if self.render_mode is None:

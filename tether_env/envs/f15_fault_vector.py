@@ -168,7 +168,7 @@ class F15FaultVectorEnv(VectorEnv):
             self.single_observation_space, num_envs
         )
         self._needs_reset = np.zeros(num_envs, dtype=bool)
-        self._substeps = round(first.dt / PHYSICS_DT)
+        self._substeps = first.physics_substeps
         self._all_rows = np.arange(num_envs)
         self._x = np.zeros((num_envs, len(STATE_NAMES)))
         self._p = np.zeros((num_envs, len(PARAMETER_NAMES)))

@@ -140,27 +140,63 @@ def test_bounded_retrim_after_a_hard_over_respects_the_aileron_stop(model):
 
 def test_a_fault_estimate_within_the_deflection_resolution_is_flown_on_the_nominal_model(model):
     """Without excitation the filter fixes only the deflection at the command flown: a k̂ far
-    from 1 whose b̂ makes up for it there is a healthy surface to within the resolution. The
-    controller then flies the nominal model, whose unconstrained plan is the trim LQR's action
-    (a closed form); a half that departs by more is modelled with the estimate."""
+    from 1 whose b̂ makes up for it there is a healthy surface to within the resolution. It
+    gathers no evidence, and the controller flies the nominal model, whose unconstrained plan
+    is the trim LQR's action (a closed form)."""
     rhc = FaultAdaptiveRHC(model)
     command, resolution = model.u_trim[0], rhc.fault_resolution[1]
     k = np.array([0.75, 1.7])
     b = (1.0 - k) * command + np.array([0.6, -0.6]) * resolution
-    gain, offset = rhc.model_fault(k, b, command)
-    np.testing.assert_array_equal(gain, [1.0, 1.0])
-    np.testing.assert_array_equal(offset, [0.0, 0.0])
     estimate = np.concatenate([model.x_trim, k, b])
     estimate[4] += 1.0 * _DEG
     estimate[8] += 0.5 * _DEG
-    action, _ = rhc.predict(estimate, episode_start=np.array([True]))
+    for step in range(20):
+        action, _ = rhc.predict(estimate, episode_start=np.array([step == 0]))
+    np.testing.assert_array_equal(rhc.fault_evidence, [0.0, 0.0])
+    np.testing.assert_array_equal(rhc.confirmed, [False, False])
+    assert rhc.rebuilds == 1
     x, _, _ = model.split(estimate)
     np.testing.assert_allclose(action, model.to_action(-model.lqr_gain @ x), atol=2e-3)
-    b_left_faulty = b + np.array([2.0 * resolution, 0.0])
-    gain, offset = rhc.model_fault(k, b_left_faulty, command)
-    expected = model.effective_fault(k, b_left_faulty, command)
+    gain, offset = rhc.model_fault(k, b, command, [True, False])
+    expected = model.effective_fault(k, b, command)
     np.testing.assert_array_equal(gain, [expected[0][0], 1.0])
     np.testing.assert_array_equal(offset, [expected[1][0], 0.0])
+
+
+def test_a_half_is_confirmed_faulty_by_its_accumulated_departure_and_released_when_spent():
+    """The evidence is a CUSUM of (|d| − r) dt: a departure of r + e confirms after the first
+    decision at which n e dt exceeds the threshold (a closed form), a one-decision excursion
+    does not, and the half is released once departures below r have spent the evidence."""
+    env = F15FaultEnv()
+    rhc = FaultAdaptiveRHC(LinearF15Model(env.plant, env.trim))
+    r, h, dt = rhc.fault_resolution[1], rhc.fault_confirmation, rhc.control_dt
+    command, healthy = -2.0 * _DEG, np.ones(2)
+    excess = 0.4 * _DEG
+
+    def offsets(left_departure):
+        return np.array([left_departure, 0.0])
+
+    assert not rhc.confirm_fault(healthy, offsets(r + excess), command).any()
+    rhc.confirm_fault(healthy, offsets(0.0), command)
+    np.testing.assert_array_equal(rhc.fault_evidence, [0.0, 0.0])
+    needed = int(np.floor(h / (excess * dt))) + 1
+    confirmed_at = None
+    for n in range(1, 2 * needed):
+        if rhc.confirm_fault(healthy, offsets(r + excess), command)[0] and confirmed_at is None:
+            confirmed_at = n
+    assert confirmed_at == needed
+    assert rhc.fault_evidence[0] == pytest.approx((2 * needed - 1) * excess * dt)
+    assert rhc.fault_evidence[1] == 0.0
+    released_at = None
+    for n in range(1, 4 * needed):
+        if not rhc.confirm_fault(healthy, offsets(r - excess), command)[0]:
+            released_at = n
+            break
+    # 2n − 1 equal steps up and down cancel to within rounding, which may leave one more.
+    assert released_at in (2 * needed - 1, 2 * needed)
+    assert rhc.fault_evidence[0] == 0.0
+    with pytest.raises(ValueError, match="fault_confirmation"):
+        FaultAdaptiveRHC(rhc.model, fault_confirmation=-1.0)
 
 
 def test_after_a_lock_the_adaptive_controller_costs_no_more_than_the_lqr():

@@ -83,14 +83,20 @@ class FaultAdaptiveRHC:
     control_dt : float
         The environment's control period.
     fault_resolution : (float, float)
-        Resolution of the fault estimate in gain and in deflection (rad). A stabilator half
-        whose estimated deflection at the current command, k̂ u + b̂, lies within the second
-        value of the command u is modelled fault-free (gain 1, offset 0): the filter cannot
-        tell it from a healthy surface, and re-trimming on that estimate would move the trim
-        by its noise (see :meth:`model_fault`). The model is rebuilt (Riccati solution,
-        re-trim) only when the modelled gain moves by more than the first value or the offset
-        by more than the second from those it was built with; in between the solver reuses
-        its factorisation.
+        Resolution of the fault estimate in gain and in deflection (rad). The model is rebuilt
+        (Riccati solution, re-trim) only when the modelled gain moves by more than the first
+        value or the offset by more than the second from those it was built with; in between
+        the solver reuses its factorisation. The second value is also the deflection that a
+        half's estimate must depart from a healthy surface's before it counts as evidence of a
+        fault (see :meth:`confirm_fault`).
+    fault_confirmation : float
+        Evidence (rad s) that confirms a half as faulty: the departure of its estimated
+        deflection beyond the resolution, integrated over time (:meth:`confirm_fault`). The
+        default, 0.03° s, is 1.5 decisions at 1° beyond the resolution. On the training seeds
+        100-119 the most a healthy half's estimate gathered was 0.019° s after a lock; the
+        hard-over's half confirms within 0.06 s of the onset, the loss of effectiveness's within
+        0.10 s. In a hard-over's transient the healthy half's estimate absorbs part of the
+        faulty one's and confirms on 11 of those 20 seeds; it is then flown as estimated.
     **options
         Further :class:`~controllers.rhc.RecedingHorizonPolicy` options (tol, max_iter, delay).
 
@@ -98,6 +104,12 @@ class FaultAdaptiveRHC:
     ----------
     rhc : RecedingHorizonPolicy
         The wrapped policy; its ``logs`` hold latency, iterations and status per decision.
+    fault_evidence : ndarray (2,)
+        Each stabilator half's evidence of a fault in this episode (rad s).
+    confirmed : ndarray of bool (2,)
+        The halves currently modelled as faulty.
+    rebuilds : int
+        Models built (Riccati solution and re-trim) since construction.
     """
 
     def __init__(
@@ -109,10 +121,15 @@ class FaultAdaptiveRHC:
         alpha: float = 0.0,
         control_dt: float = 0.02,
         fault_resolution: tuple = (0.05, 0.5 * np.pi / 180.0),
+        fault_confirmation: float = 0.03 * np.pi / 180.0,
         **options,
     ):
+        if not np.isfinite(fault_confirmation) or fault_confirmation < 0:
+            raise ValueError(f"fault_confirmation must be >= 0 (rad s), got {fault_confirmation}")
         self.model, self.horizon = model, float(horizon)
         self.fault_resolution = fault_resolution
+        self.fault_confirmation = float(fault_confirmation)
+        self.control_dt = float(control_dt)
         self._built = None
         self.rebuilds = 0
         self.rhc = RecedingHorizonPolicy(
@@ -125,6 +142,8 @@ class FaultAdaptiveRHC:
         )
         self._fault = (np.ones(2), np.zeros(2))
         self._command = model.u_trim[0]
+        self.fault_evidence = np.zeros(2)
+        self.confirmed = np.zeros(2, dtype=bool)
 
     @property
     def logs(self) -> list:
@@ -182,29 +201,47 @@ class FaultAdaptiveRHC:
             lagrangian_hessian=no_curvature,
         )
 
-    def model_fault(self, k, b, command):
-        """(gain, offset) of each stabilator half for :meth:`LinearF15Model.faulty`, from the
-        estimated k, b and the current stabilator command.
+    def confirm_fault(self, k, b, command) -> np.ndarray:
+        """Add this decision's estimate to each half's fault evidence; return which halves are
+        confirmed faulty (2,).
 
-        A half is modelled faulty only where the estimate says it departs from a healthy one
-        at the command flown: where |k̂ u + b̂ − u| exceeds the deflection resolution. Below
-        it the half is fault-free. Without excitation the filter fixes the deflection at the
-        commands flown and nothing else, and the noise of that deflection (about 0.15° rms on
-        the training seeds) would enter the re-trim at every rebuild; a lock where the
-        surface stands, which moves the trim by far less, is then better flown on the
-        nominal model. Faulty halves get :meth:`LinearF15Model.effective_fault`.
+        The evidence is a one-sided CUSUM of the departure of the estimated deflection from a
+        healthy surface's, d = k̂ u + b̂ − u at the command u flown: it grows by
+        (|d| − r) dt, r the deflection resolution, and never falls below zero. A half is
+        confirmed once its evidence exceeds :attr:`fault_confirmation` and stays confirmed
+        until the evidence is spent down to zero. Without excitation the filter fixes only the
+        deflection at the commands flown, and its noise (about 0.15° rms) crosses r now and then
+        for a decision or a few; modelled at every crossing, that noise entered the re-trim
+        twice per crossing (on and off) and cost more than the LQR after a lock. A hard-over
+        (d ≈ 13°) or a loss of effectiveness (d ≈ 3°) builds the evidence within a few
+        decisions.
         """
-        k, b = np.asarray(k, dtype=float), np.asarray(b, dtype=float)
+        departure = np.abs(np.asarray(k) * command + np.asarray(b) - command)
+        excess = (departure - self.fault_resolution[1]) * self.control_dt
+        self.fault_evidence = np.maximum(self.fault_evidence + excess, 0.0)
+        self.confirmed = (self.fault_evidence > self.fault_confirmation) | (
+            self.confirmed & (self.fault_evidence > 0.0)
+        )
+        return self.confirmed.copy()
+
+    def model_fault(self, k, b, command, faulty):
+        """(gain, offset) of each stabilator half for :meth:`LinearF15Model.faulty`, from the
+        estimated k, b, the current stabilator command and which halves are ``faulty``.
+
+        A faulty half gets :meth:`LinearF15Model.effective_fault` (the clipped gain and the
+        offset that reproduce k̂ u + b̂ at the command); a healthy one gain 1 and offset 0.
+        """
         gain, offset = self.model.effective_fault(k, b, command)
-        departure = k * command + b - command
-        faulty = np.abs(departure) > self.fault_resolution[1]
+        faulty = np.asarray(faulty, dtype=bool)
         return np.where(faulty, gain, 1.0), np.where(faulty, offset, 0.0)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         x, k, b = self.model.split(observation)
         if episode_start is not None and np.any(episode_start):
             self._command, self._built = self.model.u_trim[0], None
-        self._fault = self.model_fault(k, b, self._command)
+            self.fault_evidence, self.confirmed = np.zeros(2), np.zeros(2, dtype=bool)
+        faulty = self.confirm_fault(k, b, self._command)
+        self._fault = self.model_fault(k, b, self._command, faulty)
         action, state = self.rhc.predict(x, state=state, episode_start=episode_start)
         self._command = action_to_command(action, self.model.plant)[0]
         return action, state

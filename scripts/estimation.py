@@ -28,9 +28,12 @@ states a NEES counts would start exact and the ANEES at 0.6.
 Process noise: ``--tune`` fits the process noise of each row by maximum likelihood of the SR-UKF's
 innovations (:func:`controllers.filters.tuning.tune_process_noise`, one scale per block of
 :data:`controllers.f15.estimation.PROCESS_NOISE_GROUPS`) over whole training flights
-:data:`TRAINING_SEEDS`, the fault included, and writes it to :data:`PROCESS_NOISE_FILE`; every
-filter of the row then runs with it (``--noise tuned``, the default; ``--noise default`` runs
-the model's untuned values). The training flights are disjoint from the evaluation seeds.
+:data:`TRAINING_SEEDS`, the fault included; then caps the random walk of the stabilator gains
+where the likelihood's lets the estimated gain fall below the detection threshold before the
+fault on the training flights :data:`QUIET_SEEDS` (:func:`cap_gain_walk`: the likelihood does
+not see false alarms); and writes both to :data:`PROCESS_NOISE_FILE`. Every filter of the row
+then runs with the capped noise (``--noise tuned``, the default; ``--noise default`` runs the
+model's untuned values). The training flights are disjoint from the evaluation seeds.
 
 ``--noise switched`` runs two regimes switched by each filter's own fault alarm
 (:meth:`controllers.f15.F15EstimationModel.make_alarmed_filter`): the tuned noise times one
@@ -143,31 +146,41 @@ def load_process_noise(
     if "process_std" not in entry:
         raise ValueError(
             f"no tuned {regime} process noise for {scenario!r} in {path}; run "
-            f"scripts/estimation.py --tune --scenarios {scenario}, or use --noise tuned or "
-            "default"
+            f"scripts/estimation.py --tune --scenarios {scenario}, or use --noise default"
         )
     return np.array(entry["process_std"])
 
 
-def training_records(scenario: str, seeds, episode_time: float, *, pre_fault: bool = False):
-    """The filters' model of a row and one training record per seed, each flight flown with
-    the excitation SAS, its measurements as the filters read them and its true augmented
-    state; with ``pre_fault`` only the part before the fault's onset."""
+def training_flights(scenario: str, seeds, episode_time: float, *, pre_fault: bool = False):
+    """The filters' model of a row, its flights of ``seeds`` flown with the excitation SAS
+    (with ``pre_fault`` only the part before the fault's onset) and each flight's initial
+    estimate."""
     from controllers.f15 import ExcitationSAS, fly, initial_estimate
-    from controllers.filters.tuning import TrainingRecord
 
     env = make_env(scenario, episode_time)
     model = make_model(scenario, env)
     suite = env.config["sensors"]
-    records = []
+    flights = []
     for seed in seeds:
         flight = fly(env, seed, ExcitationSAS(env.plant, env.trim, suite, dt=env.dt))
         if pre_fault:
             flight = flight.head(int(np.count_nonzero(flight.t < flight.onset)))
+        flights.append(flight)
+    return model, flights, [initial_estimate(model, seed) for seed in seeds]
+
+
+def training_records(scenario: str, seeds, episode_time: float, *, pre_fault: bool = False):
+    """The filters' model of a row and one training record per flight of
+    :func:`training_flights`: its measurements as the filters read them, its commands and its
+    true augmented state."""
+    from controllers.filters.tuning import TrainingRecord
+
+    model, flights, starts = training_flights(scenario, seeds, episode_time, pre_fault=pre_fault)
+    records = []
+    for flight, start in zip(flights, starts, strict=True):
         pairs = zip(flight.observations, flight.fresh, strict=True)
         measurements = np.array([model.measurement(o, f) for o, f in pairs])
         truth = model.truth(flight.states, flight.params)
-        start = initial_estimate(model, seed)
         records.append(TrainingRecord(flight.commands, measurements, truth, start))
     return model, records
 
@@ -193,7 +206,7 @@ def tune_scenario(scenario: str, seeds, episode_time: float, maxfev: int) -> dic
         options={"xatol": 0.05, "fatol": 0.5, "maxfev": maxfev},
     )
     return {
-        "process_std": np.sqrt(np.diag(result.Q)).tolist(),
+        "likelihood_process_std": np.sqrt(np.diag(result.Q)).tolist(),
         "std_scales": dict(zip(PROCESS_NOISE_GROUPS, result.std_scales.tolist(), strict=True)),
         "training_seeds": list(seeds),
         "episode_time_s": episode_time,
@@ -205,6 +218,74 @@ def tune_scenario(scenario: str, seeds, episode_time: float, maxfev: int) -> dic
         "message": result.message,
         "evaluations": result.nfev,
         "failed_evaluations": result.failed_evaluations,
+    }
+
+
+def scale_gain_walk(process_std, factor: float) -> np.ndarray:
+    """``process_std`` (20,) with the random walk of the stabilator gains times ``factor``."""
+    from controllers.f15.estimation import PROCESS_NOISE_GROUPS
+
+    std = np.array(process_std, dtype=float)
+    std[PROCESS_NOISE_GROUPS["k"]] *= factor
+    return std
+
+
+def cap_gain_walk(
+    scenario: str, seeds, episode_time: float, process_std, halvings: int = 10
+) -> dict:
+    """The factor on the random walk of the stabilator gains (the ``k`` block of
+    :data:`~controllers.f15.estimation.PROCESS_NOISE_GROUPS` in ``process_std``) that keeps
+    the SR-UKF free of false alarms before the fault: the largest f in [1e-3, 1] for which the
+    estimated gain of either half stays at or above the detection threshold
+    (:data:`~controllers.f15.flights.DETECTION_THRESHOLD`) over the pre-fault part of every
+    flight of ``seeds`` (a JSON-ready entry).
+
+    The likelihood of the innovations does not see false alarms: where the prior model is
+    wrong (the JSBSim truth) it can prefer a gain walk that absorbs the model's error, and the
+    estimated gain then wanders below the threshold before any fault. A smaller walk wanders
+    less, so the criterion is taken as monotone in f and the boundary is found by ``halvings``
+    bisections of log f. f = 1 when the walk already passes (one evaluation)."""
+    from controllers.f15 import run_filter
+    from controllers.f15.estimation import PROCESS_NOISE_GROUPS
+    from controllers.f15.flights import DETECTION_THRESHOLD
+
+    model, flights, starts = training_flights(scenario, seeds, episode_time, pre_fault=True)
+    gains = np.asarray(PROCESS_NOISE_GROUPS["k"])
+
+    def lowest_gain(factor):
+        Q = np.diag(scale_gain_walk(process_std, factor) ** 2)
+        runs = [
+            run_filter(model.make_filter(TUNED_FILTER, Q, x0=start), model, flight)
+            for flight, start in zip(flights, starts, strict=True)
+        ]
+        return float(min(np.nanmin(run.estimates[:, gains]) for run in runs))
+
+    lowest, evaluations = lowest_gain(1.0), 1
+    factor, beyond = 1.0, None  # beyond: the lowest gain at the smallest failing factor tried
+    if lowest < DETECTION_THRESHOLD:
+        passing, failing, beyond = np.log(1e-3), 0.0, lowest
+        lowest, evaluations = lowest_gain(np.exp(passing)), 2
+        if lowest >= DETECTION_THRESHOLD:
+            for _ in range(halvings):
+                middle = 0.5 * (passing + failing)
+                value, evaluations = lowest_gain(np.exp(middle)), evaluations + 1
+                if value >= DETECTION_THRESHOLD:
+                    passing, lowest = middle, value
+                else:
+                    failing, beyond = middle, value
+        factor = float(np.exp(passing))
+    success = lowest >= DETECTION_THRESHOLD
+    return {
+        "factor": factor,
+        "lowest_gain_pre_fault": lowest,
+        "lowest_gain_beyond": beyond,
+        "threshold": DETECTION_THRESHOLD,
+        "training_seeds": list(seeds),
+        "evaluations": evaluations,
+        "success": bool(success),
+        "message": "no pre-fault gain estimate below the threshold"
+        if success
+        else f"the gain estimate falls below the threshold even at f = {factor:.3g}",
     }
 
 
@@ -591,8 +672,9 @@ def main(argv=None):
         nargs="?",
         const="all",
         choices=("all", "quiet"),
-        help=f"tune the process noise of the --scenarios (the alert regime's on the training "
-        f"seeds {TRAINING_SEEDS}, then the quiet regime's on the pre-fault part of seeds "
+        help=f"tune the process noise of the --scenarios (the alert regime's by maximum "
+        f"likelihood on the training seeds {TRAINING_SEEDS}, its gain walk capped against "
+        f"false alarms and the quiet regime's, both on the pre-fault part of seeds "
         f"{QUIET_SEEDS[0]}-{QUIET_SEEDS[-1]}; 'quiet': only the quiet regime's, from the alert "
         "noise in --noise-file), write it to --noise-file, then stop",
     )
@@ -624,9 +706,16 @@ def main(argv=None):
         entries = json.loads(args.noise_file.read_text()) if args.noise_file.exists() else {}
         for name in args.scenarios:
             if args.tune == "all":
-                entries[name] = tune_scenario(
+                entry = tune_scenario(
                     name, TRAINING_SEEDS, args.episode_time, args.tune_evaluations
                 )
+                likelihood_std = entry["likelihood_process_std"]
+                cap = cap_gain_walk(name, QUIET_SEEDS, args.episode_time, likelihood_std)
+                entries[name] = {
+                    **entry,
+                    "gain_walk_cap": cap,
+                    "process_std": scale_gain_walk(likelihood_std, cap["factor"]).tolist(),
+                }
             elif name not in entries:
                 parser.error(f"--tune quiet: no alert noise for {name} in {args.noise_file}")
             entries[name]["quiet"] = tune_quiet_scale(
@@ -667,6 +756,13 @@ def main(argv=None):
         if process_std is not None:
             entry = json.loads(args.noise_file.read_text())[name]
             label = f"tuned by maximum likelihood on seeds {entry['training_seeds']}"
+            cap = entry.get("gain_walk_cap", {"factor": 1.0})
+            if cap["factor"] < 1.0:
+                seeds_c = cap["training_seeds"]
+                label += (
+                    f", the gain walk then times {cap['factor']:.3g} (no pre-fault k below "
+                    f"{cap['threshold']} on seeds {seeds_c[0]}-{seeds_c[-1]})"
+                )
             if quiet_std is not None:
                 quiet = entry["quiet"]
                 seeds_q = quiet["training_seeds"]

@@ -321,7 +321,7 @@ def test_shipped_process_noise_is_what_its_tuning_found():
     entry = json.loads(script.PROCESS_NOISE_FILE.read_text())["A"]
     assert entry["training_seeds"] == list(script.TRAINING_SEEDS)
     model, records = script.training_records("A", entry["training_seeds"], entry["episode_time_s"])
-    Q = np.diag(np.asarray(entry["process_std"]) ** 2)
+    Q = np.diag(np.asarray(entry["likelihood_process_std"]) ** 2)
 
     def log_likelihood(Q):
         return sum(
@@ -362,3 +362,34 @@ def test_shipped_quiet_noise_brings_the_pre_fault_anees_to_one():
     assert anees(quiet["process_std"]) == pytest.approx(quiet["anees"], rel=1e-9)
     assert quiet["anees"] == pytest.approx(1.0, abs=0.02)
     assert anees(entry["process_std"]) < 0.8
+
+
+def test_gain_walk_cap_is_the_boundary_of_the_pre_fault_false_alarms():
+    """With a gain walk that makes k̂ fall below the detection threshold before the fault, the
+    cap returns a factor at which every training flight's pre-fault k̂ stays above it, a
+    failing factor just beyond (the bisection's bracket), and the lowest k̂ at the factor
+    reproduced by a second run; a walk that already passes is kept (factor 1)."""
+    from controllers.f15 import initial_estimate, run_filter
+    from controllers.f15.flights import DETECTION_THRESHOLD
+
+    script = load_script("estimation.py")
+    seeds, episode_time = (1000, 1001), 12.0
+    wide = DEFAULT_PROCESS_STD.copy()
+    wide[16:18] *= 30.0
+    cap = script.cap_gain_walk("A", seeds, episode_time, wide, halvings=5)
+    assert cap["success"] and cap["evaluations"] == 7
+    assert cap["lowest_gain_pre_fault"] >= DETECTION_THRESHOLD > cap["lowest_gain_beyond"]
+    assert 1e-3 < cap["factor"] < 1.0
+    model, flights, _ = script.training_flights("A", seeds, episode_time, pre_fault=True)
+    Q = np.diag(script.scale_gain_walk(wide, cap["factor"]) ** 2)
+    lowest = min(
+        np.nanmin(
+            run_filter(
+                model.make_filter("srukf", Q, x0=initial_estimate(model, s)), model, f
+            ).estimates[:, 16:18]
+        )
+        for s, f in zip(seeds, flights, strict=True)
+    )
+    assert lowest == cap["lowest_gain_pre_fault"]
+    kept = script.cap_gain_walk("A", seeds, episode_time, DEFAULT_PROCESS_STD)
+    assert kept["factor"] == 1.0 and kept["evaluations"] == 1 and kept["lowest_gain_beyond"] is None

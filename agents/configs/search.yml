@@ -36,6 +36,11 @@ tether_env/RigidTetherRetrieval-v0:
       n_timesteps: 400000
       learning_rate: lin_3e-4
       target_kl: null
+    # With the floor: the actions squashed by tanh (SB3's squash_output, for gSDE). The collapsed
+    # runs tumble with the action pinned at -1, the policy's mean far beyond the bound, where the
+    # clipped action no longer depends on it; squashed, the bound is in the distribution.
+    squashed_actions:
+      policy_kwargs: {net_arch: [64, 64], log_std_init: -2, squash_output: true}
   sac:
     without_floor:
       reward_floor: null

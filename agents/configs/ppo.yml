@@ -20,7 +20,7 @@
 #   TimeFeatureWrapper on the fixed-length pybullet tasks).
 # - normalize: observations only (rl-zoo normalises observations on the pybullet tasks; reward
 #   normalisation stalled learning at the tumbling cost at one decision per sample, and in the
-#   search: 151 at 75k decisions).
+#   search: 137 at 200k decisions).
 # - n_epochs 10, gae_lambda 0.95, clip 0.2, learning rate 3e-4, ent_coef 0: rl-zoo's Minitaur /
 #   InvertedPendulumSwingup entries (SB3's defaults); n_envs 8 (rl-zoo 8-16) with n_steps 256,
 #   2,048 decisions (16 tether episodes) per update; batch 64 (SB3's default; rl-zoo 64-128).
@@ -37,6 +37,10 @@
 #   falling rate unable to climb back; their selected checkpoints scored 10.8, 12.0, 12.4 and
 #   10.5 on the tuning seeds against 10.7, 12.5, 9.6 and 12.1 for this recipe's, at 1.5 times
 #   the decisions. With target_kl 0.02 the falling rate did worse on seed 100 (17.2 at the end).
+# - Also kept out: the actions squashed by tanh (squash_output, search variant squashed_actions;
+#   the collapsed runs tumble with the action pinned at -1, where a clipped action no longer
+#   depends on the policy's mean): 14.9 at best on seed 100 at 110k decisions, then drifting up
+#   to 19.4 at 200k, without a collapse.
 # - reward_floor (agents.vec_env.RewardFloor, training only): the collapses coincide with
 #   exploratory training episodes that cost 10^3-10^4 (a loss is charged its state's cost rate
 #   for the time left), which drive the value loss to 5e7; clipping each decision's reward at

@@ -711,6 +711,8 @@ def main(argv=None):
                 )
                 likelihood_std = entry["likelihood_process_std"]
                 cap = cap_gain_walk(name, QUIET_SEEDS, args.episode_time, likelihood_std)
+                if not cap["success"]:
+                    print(f"warning: {name}: {cap['message']}", file=sys.stderr)
                 entries[name] = {
                     **entry,
                     "gain_walk_cap": cap,

@@ -44,17 +44,20 @@ def _rows(run: Path, variant: str) -> list[dict]:
         return [{"variant": variant, **row} for row in csv.DictReader(handle)]
 
 
-def summary_markdown(algo, env_id, rows, variants, seeds) -> str:
-    """The body of the search's results page: one line per variant and training seed."""
+def summary_markdown(algo, env_id, rows, variants, seeds, base_config: str) -> str:
+    """The body of the search's results page: one line per variant and training seed, each
+    variant the entry of ``base_config`` (the path shown) with its keys replaced."""
+    default = base_config == f"agents/configs/{algo}.yml"
+    option = "" if default else f" --base-config {base_config}"
     lines = [
         f"Training seed(s) {seeds}, scored on the tuning seeds (agents.training.TUNING_SEEDS),",
-        "never on the evaluation seeds. Each variant is the shipped entry of",
-        f"`agents/configs/{algo}.yml` with the listed keys replaced; the variants train with",
-        f"`python scripts/search.py --algo {algo} --env {env_id}` (a run that exists resumes),",
-        "and a run stopped before its budget shows fewer decisions. Wall times depend on what",
-        "else shared the machine's cores.",
+        f"never on the evaluation seeds. Each variant is the entry of `{base_config}`",
+        f"{'(the shipped configs) ' if default else ''}with the listed keys replaced; the "
+        f"variants train with `python scripts/search.py --algo {algo} --env {env_id}{option}`",
+        "(a run that exists resumes), and a run stopped before its budget shows fewer",
+        "decisions. Wall times depend on what else shared the machine's cores.",
         "",
-        "| variant | seed | changes from the shipped config | decisions | samples | wall min "
+        "| variant | seed | changes from the base config | decisions | samples | wall min "
         "| final cost | best cost |",
         "|---|---|---|---|---|---|---|---|",
     ]
@@ -71,7 +74,7 @@ def summary_markdown(algo, env_id, rows, variants, seeds) -> str:
 
 
 def main(argv=None):
-    from agents.training import ALGORITHMS, CONFIG_DIR, TUNING_SEEDS
+    from agents.training import ALGORITHMS, CONFIG_DIR, PROJECT_ROOT, TUNING_SEEDS
 
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -153,7 +156,10 @@ def main(argv=None):
         writer.writeheader()
         for (_, seed), group in rows.items():
             writer.writerows({**row, "seed": seed} for row in group)
-    body = summary_markdown(args.algo, args.env, rows, variants_raw, args.seed)
+    shown = base_config.resolve()
+    if shown.is_relative_to(PROJECT_ROOT):
+        shown = shown.relative_to(PROJECT_ROOT)
+    body = summary_markdown(args.algo, args.env, rows, variants_raw, args.seed, shown.as_posix())
     title = f"Hyperparameter search: {args.algo} on {args.env}"
     page = write_page(out / f"{slug}.md", title, body, command_line(__file__, argv))
     print(page.read_text())

@@ -8,6 +8,10 @@
 # Where the values come from (rl-baselines3-zoo, hyperparams/ppo.yml, and this project's
 # measurements on training seeds; the search is agents/configs/search.yml, its results in
 # agents/configs/search/):
+# - The rigid tether's entry is SB3's PPO defaults with the wrappers and normalisation below
+#   (its own comment says why). The bullets on n_envs 8, gSDE, target_kl, the reward floor and
+#   the checkpoint search describe the gSDE recipe the flexible tether and the F-15 ship, and
+#   the rigid tether shipped before (agents/configs/search/ppo_gsde_recipe.yml).
 # - repeat 10 on the tethers (126 decisions per 2-orbit episode of 1,257 samples): a hold of 10
 #   samples costs the baseline law 9.936 -> 9.909 on the nominal start, a hold of 20 breaks it;
 #   repeat 5 on the F-15 (10 decisions per second, 300 per 30 s flight): the short-period mode
@@ -50,8 +54,13 @@
 #   the learning curves show every evaluation, and a dot on the checkpoint shipped.
 # - CenteredAction puts the agent's zero action on the hold tension (tether) or the trim (F-15).
 tether_env/RigidTetherRetrieval-v0:
-  n_timesteps: 200000
-  n_envs: 8
+  # SB3's PPO defaults (one env, 2,048 decisions per update, independent Gaussian noise from
+  # log std 0, no target_kl), with the wrappers and observation normalisation above and no
+  # reward floor: search variant sb3_defaults_400k, 8.1 on the tuning seeds from 270k decisions
+  # on seed 100, without a collapse, where the gSDE recipe (still the flexible tether's, below)
+  # reached 9.6 at best.
+  n_timesteps: 400000
+  n_envs: 1
   policy: MlpPolicy
   scenario: perturbed
   wrappers:
@@ -59,8 +68,7 @@ tether_env/RigidTetherRetrieval-v0:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
   normalize: {norm_obs: true, norm_reward: false}
-  reward_floor: -100.0
-  n_steps: 256
+  n_steps: 2048
   batch_size: 64
   n_epochs: 10
   gamma: 0.99
@@ -68,14 +76,12 @@ tether_env/RigidTetherRetrieval-v0:
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
-  target_kl: 0.02
-  use_sde: true
-  sde_sample_freq: 4
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -2}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: 0.0}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  # The rigid tether's recipe (same task, same decision horizon); the plant is 3.5x slower to
-  # step, hence fewer decisions.
+  # The gSDE recipe the rigid tether shipped before (same task, same decision horizon); the
+  # plant is 3.5x slower to step, hence fewer decisions. Not yet retrained with the rigid
+  # tether's SB3 defaults.
   n_timesteps: 150000
   n_envs: 8
   policy: MlpPolicy

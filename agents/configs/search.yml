@@ -2,7 +2,10 @@
 # on the evaluation seeds): environment id -> algorithm -> variant -> keys replacing those of
 # the algorithm's entry in agents/configs/<algo>.yml ({} would be that entry unchanged).
 #
-# The variants are written relative to the shipped entries. The variants that list
+# The variants are written relative to the shipped entries, except the rigid tether's PPO
+# variants: relative to agents/configs/search/ppo_gsde_recipe.yml, the PPO configs shipped
+# until sb3_defaults_400k became the rigid tether's entry (their page is written with
+# --base-config agents/configs/search/ppo_gsde_recipe.yml). The variants that list
 # `reward_floor: null` ran before the reward floor (agents.vec_env.RewardFloor) was added: it
 # came from the runs' training logs (PPO's value loss at 5e7 on training episodes costing 2e4);
 # the shipped runs' learning curves are the test of the floor. The others ran with it.
@@ -41,6 +44,20 @@ tether_env/RigidTetherRetrieval-v0:
     # clipped action no longer depends on it; squashed, the bound is in the distribution.
     squashed_actions:
       policy_kwargs: {net_arch: [64, 64], log_std_init: -2, squash_output: true}
+    # SB3's PPO defaults with the shipped wrappers and observation normalisation: one env,
+    # 2,048 decisions per update, independent Gaussian noise from log std 0, no target_kl and no
+    # floor, at 400k decisions (the budget of the issue's reported run, 8.6-8.7 on the nominal
+    # start).
+    sb3_defaults_400k:
+      n_timesteps: 400000
+      n_envs: 1
+      n_steps: 2048
+      batch_size: 64
+      target_kl: null
+      use_sde: false
+      sde_sample_freq: -1
+      reward_floor: null
+      policy_kwargs: {net_arch: [64, 64], log_std_init: 0.0}
   sac:
     without_floor:
       reward_floor: null

@@ -4,7 +4,9 @@
 # sample, the agent decides every 10th). Otherwise the hyperparameters of ../ppo.yml. Each seed
 # starts from the state-trained agent of the same seed (init_from, its selected checkpoint) and
 # trains on estimates for n_timesteps more decisions; the training cost reported includes the
-# state-trained run.
+# state-trained run. The shipped rigid-tether runs continued from the state-trained agents of
+# the gSDE recipe (agents/configs/search/ppo_gsde_recipe.yml), which SB3's defaults have since
+# replaced; their metadata records the source's decisions and the git revision that had it.
 tether_env/RigidTetherRetrieval-v0:
   n_timesteps: 30000
   init_from: agents/pretrained/ppo/tether_env_RigidTetherRetrieval-v0/seed{seed}

@@ -163,12 +163,11 @@ def test_a_fault_estimate_within_the_deflection_resolution_is_flown_on_the_nomin
     np.testing.assert_array_equal(offset, [expected[1][0], 0.0])
 
 
-def test_a_half_is_confirmed_faulty_by_its_accumulated_departure_and_released_when_spent():
+def test_a_half_is_confirmed_faulty_by_its_accumulated_departure_and_released_when_spent(model):
     """The evidence is a CUSUM of (|d| − r) dt: a departure of r + e confirms after the first
     decision at which n e dt exceeds the threshold (a closed form), a one-decision excursion
     does not, and the half is released once departures below r have spent the evidence."""
-    env = F15FaultEnv()
-    rhc = FaultAdaptiveRHC(LinearF15Model(env.plant, env.trim))
+    rhc = FaultAdaptiveRHC(model)
     r, h, dt = rhc.fault_resolution[1], rhc.fault_confirmation, rhc.control_dt
     command, healthy = -2.0 * _DEG, np.ones(2)
     excess = 0.4 * _DEG
@@ -196,7 +195,7 @@ def test_a_half_is_confirmed_faulty_by_its_accumulated_departure_and_released_wh
     assert released_at in (2 * needed - 1, 2 * needed)
     assert rhc.fault_evidence[0] == 0.0
     with pytest.raises(ValueError, match="fault_confirmation"):
-        FaultAdaptiveRHC(rhc.model, fault_confirmation=-1.0)
+        FaultAdaptiveRHC(model, fault_confirmation=-1.0)
 
 
 def test_after_a_lock_the_adaptive_controller_costs_no_more_than_the_lqr():

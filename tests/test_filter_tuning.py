@@ -158,13 +158,13 @@ R_TRACK = np.array([[0.1**2]])
 P0_TRACK = np.diag([0.1**2, 0.1**2])
 
 
-def track_filter(Q):
+def track_filter(Q, x0=(0.0, 0.0)):
     return ExtendedKalmanFilter(
         lambda X, u: X @ F_TRACK.T,
         lambda X: X @ H_TRACK.T,
         Q,
         R_TRACK,
-        np.zeros(2),
+        np.asarray(x0, dtype=float),
         P0_TRACK,
         jacobians=(lambda x, u: F_TRACK, lambda x: H_TRACK),
     )
@@ -254,15 +254,7 @@ def test_a_records_initial_estimate_is_where_its_filter_starts():
     record = track_record(3, 50)
     start = np.array([0.3, -0.2])
     moved = TrainingRecord(record.inputs, record.measurements, record.truth, start)
-    built_there = ExtendedKalmanFilter(
-        lambda X, u: X @ F_TRACK.T,
-        lambda X: X @ H_TRACK.T,
-        Q_TRACK,
-        R_TRACK,
-        start,
-        P0_TRACK,
-        jacobians=(lambda x, u: F_TRACK, lambda x: H_TRACK),
-    )
+    built_there = track_filter(Q_TRACK, start)
     expected = innovation_summary(built_there, record, [0, 1])
     summary = innovation_summary(track_filter(Q_TRACK), moved, [0, 1])
     assert summary == expected

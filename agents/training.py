@@ -331,7 +331,8 @@ def train(
     these checkpoints is the run's agent when training ends (``model.zip``, and
     ``metadata["selected"]``), the last one is kept in ``last/`` for resuming. ``None``: the
     last checkpoint is the agent. A run started from ``init_from`` trains ``n_timesteps`` (or
-    ``timesteps``) decisions beyond the source's agent."""
+    ``timesteps``) decisions beyond the source's agent, which is evaluated first and so can be
+    the checkpoint selected."""
     import torch
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
@@ -387,6 +388,10 @@ def train(
         environment_wrappers(config.wrappers),
         selection,
     )
+    if source is not None and source != out:
+        # The starting agent competes in the checkpoint selection: training on other
+        # observations can make it worse (its value function may not fit them).
+        recorder.evaluate_and_checkpoint()
     remaining = metadata["target_timesteps"] - model.num_timesteps
     if remaining > 0:
         model.learn(

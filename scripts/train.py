@@ -11,7 +11,7 @@ behind agents.wrappers.FilteredObservation; configs in agents/configs/filter/).
     python scripts/train.py --algo ppo --env tether_env/RigidTetherRetrieval-v0 --seed 0 1 2 \\
         --backend ray
     python scripts/train.py --algo ppo --env tether_env/RigidTetherRetrieval-v0 --filter
-    python scripts/train.py --algo ppo sac td3 --env tether_env/RigidTetherRetrieval-v0 \
+    python scripts/train.py --algo ppo sac td3 --env tether_env/RigidTetherRetrieval-v0 \\
         tether_env/F15Fault-v0 --seed 0 1 2 3 4 --out agents/pretrained
 
 With several algorithms or environments every (algorithm, environment, seed) is one task of the

@@ -290,6 +290,9 @@ def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_
     assert after["timesteps"] == after["init_from"]["agent_timesteps"] + 256 == 512
     assert after["wall_s"] > before["wall_s"]
     assert after["environment_wrappers"] == ["agents.wrappers.FilteredObservation"]
+    # The source's agent is evaluated before training on, a candidate for the selection.
+    curve = np.loadtxt(run / "evaluations.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert curve[:, 0].tolist() == [256, 512]
     # The source decays its learning rate; the continued run trains at its own config's rate.
     from stable_baselines3 import PPO
 

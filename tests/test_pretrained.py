@@ -157,9 +157,8 @@ def _best_runs():
 
 
 #: Algorithms whose best shipped seed does not beat the baseline law yet: SAC and TD3 learn the
-#: retrieval in their 40k decisions (cost ~17-22 against the law's ~10) and their learning
-#: curves are still falling (docs/agents.md). Strict: a retraining that beats the law fails
-#: here until the mark is removed.
+#: retrieval (their best seeds ~12 against the law's ~11) but flatten there (docs/agents.md).
+#: Strict: a retraining that beats the law fails here until the mark is removed.
 BEHIND_THE_BASELINE_LAW = {"sac", "td3"}
 
 

@@ -171,6 +171,7 @@ def plot_learning_curves(
                     ax.axhline(value, color=color, ls=style, label=f"{label} {value:.3g}")
             ax.set_yscale("log")
             ax.set_xlabel("environment samples")
+            ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
             ax.set_ylabel("evaluation cost")
             ax.set_title(f"{env_id.split('/')[-1]}: {algo}", fontsize=9)
             ax.legend(fontsize=6)

@@ -8,10 +8,10 @@
 # Where the values come from (rl-baselines3-zoo, hyperparams/ppo.yml, and this project's
 # measurements on training seeds; the search is agents/configs/search.yml, its results in
 # agents/configs/search/):
-# - The rigid tether's entry is SB3's PPO defaults with the wrappers and normalisation below
-#   (its own comment says why). The bullets on n_envs 8, gSDE, target_kl, the reward floor and
-#   the checkpoint search describe the gSDE recipe the flexible tether and the F-15 ship, and
-#   the rigid tether shipped before (agents/configs/search/ppo_gsde_recipe.yml).
+# - The tethers' entries are SB3's PPO defaults with the wrappers and normalisation below (the
+#   rigid entry's comment says why). The bullets on n_envs 8, gSDE, target_kl and the reward
+#   floor describe the recipe both tethers shipped before (agents/configs/search/
+#   ppo_gsde_recipe.yml); the F-15 keeps its eight environments and floor, without gSDE.
 # - repeat 10 on the tethers (126 decisions per 2-orbit episode of 1,257 samples): a hold of 10
 #   samples costs the baseline law 9.936 -> 9.909 on the nominal start, a hold of 20 breaks it;
 #   repeat 5 on the F-15 (10 decisions per second, 300 per 30 s flight): the short-period mode
@@ -79,11 +79,11 @@ tether_env/RigidTetherRetrieval-v0:
   policy_kwargs: {net_arch: [64, 64], log_std_init: 0.0}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  # The gSDE recipe the rigid tether shipped before (same task, same decision horizon); the
-  # plant is 3.5x slower to step, hence fewer decisions. Not yet retrained with the rigid
-  # tether's SB3 defaults.
-  n_timesteps: 150000
-  n_envs: 8
+  # The rigid tether's recipe (SB3's PPO defaults, above), carried over without a search of its
+  # own: the same task, start distribution, decision horizon and observation layout, with the
+  # tether's stretch modes added to the plant.
+  n_timesteps: 400000
+  n_envs: 1
   policy: MlpPolicy
   scenario: perturbed
   wrappers:
@@ -91,8 +91,7 @@ tether_env/FlexibleTetherRetrieval-v0:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
   normalize: {norm_obs: true, norm_reward: false}
-  reward_floor: -100.0
-  n_steps: 256
+  n_steps: 2048
   batch_size: 64
   n_epochs: 10
   gamma: 0.99
@@ -100,10 +99,7 @@ tether_env/FlexibleTetherRetrieval-v0:
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
-  target_kl: 0.02
-  use_sde: true
-  sde_sample_freq: 4
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -2}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: 0.0}
 
 tether_env/F15Fault-v0:
   # Trained on the hard-over fault (left stabilator to +5 deg at U[8, 12] s, 30 s flights), the

@@ -18,7 +18,12 @@
 #   120k decisions at this ratio plateau at 22-24 on the tuning seeds from 50k on
 #   (budget_120k), a ratio of 1 over the 40k decisions ends at 25.6 (update_to_data_1).
 tether_env/RigidTetherRetrieval-v0:
-  n_timesteps: 40000
+  # SB3's state-dependent Gaussian noise instead of gSDE from log std -3 (the wider exploration
+  # PPO needed): search variants independent_noise_120k (17.4 on the tuning seeds of seed 100
+  # at 120k decisions, where gSDE at the same budget plateaued at 22) and
+  # independent_noise_400k (14.1 at best, at 140k decisions, 15-18 from there to 240k, where it
+  # was stopped); hence 150k decisions, about 6 min per run.
+  n_timesteps: 150000
   n_envs: 4
   policy: MlpPolicy
   scenario: perturbed
@@ -37,8 +42,7 @@ tether_env/RigidTetherRetrieval-v0:
   train_freq: 1
   gradient_steps: 1
   ent_coef: auto
-  use_sde: true
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -3}
+  policy_kwargs: {net_arch: [64, 64]}
 
 tether_env/FlexibleTetherRetrieval-v0:
   n_timesteps: 25000

@@ -2,10 +2,10 @@
 # on the evaluation seeds): environment id -> algorithm -> variant -> keys replacing those of
 # the algorithm's entry in agents/configs/<algo>.yml ({} would be that entry unchanged).
 #
-# The variants are written relative to the shipped entries, except the rigid tether's PPO
-# variants: relative to agents/configs/search/ppo_gsde_recipe.yml, the PPO configs shipped
-# until sb3_defaults_400k became the rigid tether's entry (their page is written with
-# --base-config agents/configs/search/ppo_gsde_recipe.yml). The variants that list
+# The variants are written relative to the shipped entries, except the rigid tether's: its PPO,
+# SAC and TD3 variants are relative to agents/configs/search/ppo_gsde_recipe.yml,
+# sac_gsde_recipe.yml and td3_40k_recipe.yml, the configs shipped until a variant became the
+# rigid tether's entry (their pages are written with --base-config <that file>). The variants that list
 # `reward_floor: null` ran before the reward floor (agents.vec_env.RewardFloor) was added: it
 # came from the runs' training logs (PPO's value loss at 5e7 on training episodes costing 2e4);
 # the shipped runs' learning curves are the test of the floor. The others ran with it.
@@ -77,6 +77,17 @@ tether_env/RigidTetherRetrieval-v0:
       n_timesteps: 120000
     update_to_data_1:
       gradient_steps: 4
+    # PPO learned the retrieval once its exploration was wide and independent (search variant
+    # sb3_defaults_400k); the same change for SAC: SB3's state-dependent Gaussian instead of gSDE
+    # from log std -3.
+    independent_noise_120k:
+      n_timesteps: 120000
+      use_sde: false
+      policy_kwargs: {net_arch: [64, 64]}
+    independent_noise_400k:
+      n_timesteps: 400000
+      use_sde: false
+      policy_kwargs: {net_arch: [64, 64]}
   td3:
     without_floor:
       reward_floor: null
@@ -86,6 +97,13 @@ tether_env/RigidTetherRetrieval-v0:
     without_floor_short_warm_up:
       reward_floor: null
       learning_starts: 1000
+    # With the floor: three times the shipped decisions, with the shipped and a wider action
+    # noise (the wider exploration PPO needed, above).
+    budget_120k:
+      n_timesteps: 120000
+    noise_0.3_120k:
+      n_timesteps: 120000
+      action_noise_std: 0.3
 tether_env/F15Fault-v0:
   ppo:
     without_floor_batch_256:

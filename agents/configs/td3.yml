@@ -13,7 +13,10 @@
 #   networks instead of rl-zoo's 1 and [400, 300], for the cost per gradient step measured on
 #   this machine (see sac.yml).
 tether_env/RigidTetherRetrieval-v0:
-  n_timesteps: 40000
+  # Search variant budget_120k: three times the decisions reached 10.2 on the tuning seeds at
+  # 60k decisions on seed 100 (21.5 at the end; the checkpoint selection keeps the best); a
+  # wider action noise (noise_0.3_120k) reached 14.6 at best. 2.5 min per run.
+  n_timesteps: 120000
   n_envs: 4
   policy: MlpPolicy
   scenario: perturbed

@@ -4,13 +4,11 @@
 # sample, the agent decides every 10th). Otherwise the hyperparameters of ../ppo.yml. Each seed
 # starts from the state-trained agent of the same seed (init_from, its selected checkpoint) and
 # trains on estimates for n_timesteps more decisions; the training cost reported includes the
-# state-trained run. The shipped rigid-tether runs continued from the state-trained agents of
-# the gSDE recipe (agents/configs/search/ppo_gsde_recipe.yml), which SB3's defaults have since
-# replaced; their metadata records the source's decisions and the git revision that had it.
+# state-trained run.
 tether_env/RigidTetherRetrieval-v0:
   n_timesteps: 30000
   init_from: agents/pretrained/ppo/tether_env_RigidTetherRetrieval-v0/seed{seed}
-  n_envs: 8
+  n_envs: 1
   policy: MlpPolicy
   scenario: perturbed
   env_kwargs:
@@ -21,8 +19,7 @@ tether_env/RigidTetherRetrieval-v0:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
   normalize: {norm_obs: true, norm_reward: false}
-  reward_floor: -100.0
-  n_steps: 256
+  n_steps: 2048
   batch_size: 64
   n_epochs: 10
   gamma: 0.99
@@ -30,15 +27,12 @@ tether_env/RigidTetherRetrieval-v0:
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
-  target_kl: 0.02
-  use_sde: true
-  sde_sample_freq: 4
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -2}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: 0.0}
 
 tether_env/FlexibleTetherRetrieval-v0:
   n_timesteps: 20000
   init_from: agents/pretrained/ppo/tether_env_FlexibleTetherRetrieval-v0/seed{seed}
-  n_envs: 8
+  n_envs: 1
   policy: MlpPolicy
   scenario: perturbed
   env_kwargs:
@@ -49,8 +43,7 @@ tether_env/FlexibleTetherRetrieval-v0:
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: -0.25}
   normalize: {norm_obs: true, norm_reward: false}
-  reward_floor: -100.0
-  n_steps: 256
+  n_steps: 2048
   batch_size: 64
   n_epochs: 10
   gamma: 0.99
@@ -58,7 +51,4 @@ tether_env/FlexibleTetherRetrieval-v0:
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
-  target_kl: 0.02
-  use_sde: true
-  sde_sample_freq: 4
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -2}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: 0.0}

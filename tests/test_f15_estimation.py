@@ -19,7 +19,7 @@ from controllers.f15 import (
     to_filter_state,
     to_plant_state,
 )
-from controllers.f15.estimation import DEFAULT_PROCESS_STD
+from controllers.f15.estimation import DEFAULT_PROCESS_STD, PROCESS_NOISE_GROUPS
 from controllers.numdiff import jacobian
 from tether_env.envs.f15_fault import F15FaultEnv
 from tether_env.physics.f15 import (
@@ -314,7 +314,6 @@ def test_shipped_process_noise_is_what_its_tuning_found():
     """Row A of the shipped file: the stored log-likelihood is reproduced on the training
     flights, and moving any group's log-variance scale by ±0.5 does not raise it by more than
     the tuning's tolerance (0.5): the stored values are the likelihood's maximum."""
-    from controllers.f15.estimation import PROCESS_NOISE_GROUPS
     from controllers.filters.tuning import innovation_summary, scaled_covariance
 
     script = load_script("estimation.py")
@@ -374,8 +373,9 @@ def test_gain_walk_cap_is_the_boundary_of_the_pre_fault_false_alarms():
 
     script = load_script("estimation.py")
     seeds, episode_time = (1000, 1001), 12.0
+    gains = PROCESS_NOISE_GROUPS["k"]
     wide = DEFAULT_PROCESS_STD.copy()
-    wide[16:18] *= 30.0
+    wide[gains] *= 30.0
     cap = script.cap_gain_walk("A", seeds, episode_time, wide, halvings=5)
     assert cap["success"] and cap["evaluations"] == 7
     assert cap["lowest_gain_pre_fault"] >= DETECTION_THRESHOLD > cap["lowest_gain_beyond"]
@@ -386,7 +386,7 @@ def test_gain_walk_cap_is_the_boundary_of_the_pre_fault_false_alarms():
         np.nanmin(
             run_filter(
                 model.make_filter("srukf", Q, x0=initial_estimate(model, s)), model, f
-            ).estimates[:, 16:18]
+            ).estimates[:, gains]
         )
         for s, f in zip(seeds, flights, strict=True)
     )

@@ -48,8 +48,9 @@ UKF, and FilterPy's UKF (α = 1; it calls the model once per sigma point, so by 
 the first seed only, ``--filterpy-seeds``, and not in the robustness row: it checks the filter,
 not the plant; ``--filterpy-steps`` shortens its runs). Prints two tables per scenario, the
 errors and the consistency (ANEES and ANIS per window with the share of steps inside their 95 %
-χ² bands, :func:`consistency`); ``--json`` writes the figures, ``--plot DIR`` the figures of one
-seed and RMSE bars.
+χ² bands, :func:`consistency`), and a line on the SR-UKF's detection delays against the
+fault's signature (:func:`detection_by_seed`); ``--json`` writes the figures, ``--plot DIR`` the
+figures of one seed, RMSE bars and the detection delays against the signature.
 """
 
 import argparse
@@ -89,6 +90,9 @@ FAITHFUL_PRIOR = {"A_jsbsim"}
 """Rows whose filters predict with :meth:`~tether_env.physics.f15.F15Params.jsbsim_faithful`
 (JSBSim's sign of CLq, its gravity and rotating Earth) rather than the environment's plant:
 with JSBSim as the truth it divides the pre-fault ANEES by about 5 before any tuning."""
+DETECTION_WINDOW_S = 1.5
+"""Seconds after the onset over which a detection is judged against the fault's signature
+(:func:`detection_by_seed`)."""
 TRAINING_SEEDS = (1000, 1001)
 """Seeds of the flights the process noise is tuned on; evaluation seeds must not meet them."""
 QUIET_SEEDS = tuple(range(1000, 1030))
@@ -426,6 +430,7 @@ def run_scenario(
         "lost_aircraft": int(sum(f.lost for f in flights)),
         "filters": filters,
     }
+    out["detection_by_seed"] = detection_by_seed(runs["srukf"], flights, seeds)
     if agreement:
         fp, sr = filters["filterpy_ukf"]["ms_per_step"], filters["srukf"]["ms_per_step"]
         out["filterpy_vs_srukf"] = {
@@ -433,6 +438,31 @@ def run_scenario(
             "slowdown_median": fp["median"] / sr["median"],
         }
     return out, flights[0], {kind: r[0] for kind, r in runs.items() if r}
+
+
+def detection_by_seed(runs, flights, seeds, window_s: float = DETECTION_WINDOW_S) -> list[dict]:
+    """Per seed: the onset, the SR-UKF's detection delay (s after the onset; None if missed)
+    and the peak of the fault's signature (controllers.f15.fault_signature, deg) over the
+    first ``window_s`` after the onset: what the flight let the filter see of the fault in the
+    time the detection target allows."""
+    from controllers.f15 import N_FILTER_STATE, fault_signature
+    from controllers.f15.flights import DETECTION_THRESHOLD
+
+    rows = []
+    for seed, run, record in zip(seeds, runs, flights, strict=True):
+        k_hat = run.estimates[:, N_FILTER_STATE]
+        alarm = np.flatnonzero((run.t >= run.onset) & (k_hat < DETECTION_THRESHOLD))
+        steps = (record.t[:-1] >= record.onset) & (record.t[:-1] < record.onset + window_s)
+        signature = fault_signature(record)[steps]
+        rows.append(
+            {
+                "seed": int(seed),
+                "onset_s": record.onset,
+                "delay_s": float(run.t[alarm[0]] - run.onset) if alarm.size else None,
+                "signature_peak_deg": float(signature.max() / _DEG) if signature.size else 0.0,
+            }
+        )
+    return rows
 
 
 def _chi2_band(dof: int) -> list[float]:
@@ -568,6 +598,7 @@ def print_table(name: str, result: dict, file=sys.stdout):
             for kind, a in alarms.items()
         )
         print(f"Fault alarm after the onset (median / max): {cells}.", file=file)
+    print(detection_summary(result["detection_by_seed"]), file=file)
     if "filterpy_vs_srukf" in result:
         a = result["filterpy_vs_srukf"]
         print(
@@ -576,6 +607,60 @@ def print_table(name: str, result: dict, file=sys.stdout):
             "per step (median)",
             file=file,
         )
+
+
+def detection_summary(rows, slowest: int = 3) -> str:
+    """One sentence on the SR-UKF's detections against the fault's signature."""
+    window = DETECTION_WINDOW_S
+    in_time = [r for r in rows if r["delay_s"] is not None and r["delay_s"] <= window]
+    late = sorted(
+        (r for r in rows if r not in in_time),
+        key=lambda r: np.inf if r["delay_s"] is None else r["delay_s"],
+        reverse=True,
+    )
+    text = (
+        f"Detection against the fault's signature |u - (k u + b)| of the left stabilator, "
+        f"peak over the first {window:g} s after the onset (SR-UKF): {len(in_time)} of "
+        f"{len(rows)} seeds detected within {window:g} s"
+    )
+    if in_time:
+        peaks = [r["signature_peak_deg"] for r in in_time]
+        text += f" (their peak signature {min(peaks):.2f}-{max(peaks):.2f} deg)"
+    if late:
+        cells = ", ".join(
+            f"seed {r['seed']} {_fmt(r['delay_s'])} s / {r['signature_peak_deg']:.2f} deg"
+            for r in late[:slowest]
+        )
+        text += f"; later: {cells}"
+    return text + "."
+
+
+def plot_detection(results, path):
+    """Detection delay against the peak fault signature, one marker per seed and scenario."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for name, result in results.items():
+        rows = result["detection_by_seed"]
+        detected = [r for r in rows if r["delay_s"] is not None]
+        ax.scatter(
+            [r["signature_peak_deg"] for r in detected],
+            [r["delay_s"] for r in detected],
+            s=18,
+            label=f"{name} ({len(rows) - len(detected)} missed)",
+        )
+    ax.axhline(DETECTION_WINDOW_S, color="k", ls=":", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_xlabel(f"peak fault signature in the first {DETECTION_WINDOW_S:g} s (deg)")
+    ax.set_ylabel("SR-UKF detection delay (s)")
+    ax.set_title("Fault detection against what the flight shows of the fault")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
 
 
 def plot(results, examples, directory):
@@ -636,6 +721,7 @@ def plot(results, examples, directory):
     fig.tight_layout()
     fig.savefig(out / "estimation_rmse.png", dpi=90)
     plt.close(fig)
+    plot_detection(results, out / "estimation_detection.png")
 
 
 def main(argv=None):

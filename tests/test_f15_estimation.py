@@ -13,6 +13,7 @@ from controllers.f15 import (
     ExcitationSAS,
     F15EstimationModel,
     FilterRun,
+    fault_signature,
     fly,
     run_filter,
     summarise_runs,
@@ -23,6 +24,7 @@ from controllers.f15.estimation import DEFAULT_PROCESS_STD, PROCESS_NOISE_GROUPS
 from controllers.numdiff import jacobian
 from tether_env.envs.f15_fault import F15FaultEnv
 from tether_env.physics.f15 import (
+    STATE_NAMES,
     euler_from_quaternion,
     euler_from_quaternion_analytic,
     quaternion_from_euler,
@@ -157,6 +159,24 @@ def test_summary_counts_false_alarms_misses_and_overconfidence():
     assert summary["share_in_band"]["pre_fault"] == 0.0
 
 
+def test_fault_signature_is_the_command_distance_from_where_the_plant_holds_the_lock(flight):
+    """Against the plant: after the lock its left stabilator stays where it stuck, and the
+    signature is the command's distance from that deflection; before the onset it is 0."""
+    _, record = flight
+    signature = fault_signature(record)
+    surface = record.states[:, STATE_NAMES.index("stabilator_left_rad")]
+    before = record.t[:-1] < record.onset
+    assert before.any() and not before.all()
+    np.testing.assert_array_equal(signature[before], 0.0)
+    locked_at = surface[np.flatnonzero(~before)[0]]
+    np.testing.assert_allclose(surface[1:][~before], locked_at, atol=1e-9)
+    np.testing.assert_allclose(
+        signature[~before], np.abs(record.commands[~before, 0] - locked_at), atol=1e-9
+    )
+    # The doublets move the command away from the lock within the flight.
+    assert signature.max() > 0.5 * _DEG
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("noise", ["tuned", "switched"])
 def test_estimation_script_figures_on_one_seed(tmp_path, noise):
@@ -202,6 +222,12 @@ def test_estimation_script_figures_on_one_seed(tmp_path, noise):
         low, high = consistency["anees_band"]
         assert low < 1.0 < high
         assert scenario["process_noise"]["training_seeds"] == [1000, 1001]
+        (row,) = scenario["detection_by_seed"]
+        assert row["seed"] == 0 and row["onset_s"] == pytest.approx(1.2)
+        assert row["delay_s"] == pytest.approx(sr["t_detect_s"]["median"])
+        # B's hard-over holds the surface at +5 deg, degrees from any command near the trim.
+        if name == "B":
+            assert row["signature_peak_deg"] > 2.0
         assert sr["rmse"]["velocity_fps"]["pre_fault"] < 0.5
 
 

@@ -162,20 +162,24 @@ def _best_runs():
 BEHIND_THE_BASELINE_LAW = {"sac", "td3"}
 
 
-def _rigid_best_runs():
+def _best_state_runs(env_id: str, short_of_it: set, reason: str):
+    """The best state-trained seed of each algorithm on ``env_id``, those of the algorithms in
+    ``short_of_it`` marked as strict expected failures."""
     for run in _best_runs():
         metadata = _metadata(run)
-        if _variant(run) == "state" and metadata["env_id"] == RIGID:
-            behind = metadata["algo"] in BEHIND_THE_BASELINE_LAW
+        if _variant(run) == "state" and metadata["env_id"] == env_id:
             marks = (
-                [pytest.mark.xfail(strict=True, reason="behind the baseline law at its budget")]
-                if behind
+                [pytest.mark.xfail(strict=True, reason=reason)]
+                if metadata["algo"] in short_of_it
                 else []
             )
             yield pytest.param(run, marks=marks, id=_name(run))
 
 
-@pytest.mark.parametrize("run", list(_rigid_best_runs()))
+@pytest.mark.parametrize(
+    "run",
+    list(_best_state_runs(RIGID, BEHIND_THE_BASELINE_LAW, "behind the baseline law at its budget")),
+)
 def test_best_training_seed_beats_the_baseline_law_on_the_rigid_tether(run):
     """Each algorithm's best seed against the feedback-linearised law on the same perturbed
     starts, both stepped sample by sample (the agent holding its action as it was trained)."""
@@ -206,3 +210,30 @@ def test_best_training_seed_beats_a_random_policy(run):
         [-rollout(env, RandomPolicy(env.action_space, s), seed=s).episode_return for s in seeds]
     )
     assert agent_cost < random_cost
+
+
+#: Algorithms whose best shipped F-15 seed still loses the aircraft after the hard-over: SAC
+#: and TD3 at their former budgets (docs/agents.md). Strict, as above.
+LOSES_THE_AIRCRAFT = {"sac", "td3"}
+
+
+@pytest.mark.parametrize(
+    "run", list(_best_state_runs(F15, LOSES_THE_AIRCRAFT, "loses the aircraft at its budget"))
+)
+def test_best_training_seed_flies_through_the_hard_over_and_beats_the_lqr(run):
+    """Each algorithm's best F-15 seed on its evaluation episodes (the hard-over it was trained
+    on): no loss of control, and a lower cost than the fault-unaware LQR of the nominal model
+    on the same episodes (the LQR deciding at every sample, the agent holding its actions)."""
+    from agents.training import load_agent
+    from controllers.f15 import LinearF15Model, PrivilegedObservation, TrimLQRPolicy
+    from tether_env.envs.episode_end import ended_in_loss
+
+    metadata = _metadata(run)
+    seeds = metadata["eval_seeds"][:3]
+    agent = load_agent(run)
+    episodes = [rollout(_env(metadata), agent, seed=s) for s in seeds]
+    assert not any(ended_in_loss(episode.infos[-1]) for episode in episodes)
+    env = PrivilegedObservation(make_env(F15, metadata["config"]["env_kwargs"]))
+    lqr = TrimLQRPolicy(LinearF15Model(env.unwrapped.plant, env.unwrapped.trim))
+    lqr_cost = np.mean([-rollout(env, lqr, seed=s).episode_return for s in seeds])
+    assert np.mean([-episode.episode_return for episode in episodes]) < lqr_cost

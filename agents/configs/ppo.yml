@@ -8,10 +8,10 @@
 # Where the values come from (rl-baselines3-zoo, hyperparams/ppo.yml, and this project's
 # measurements on training seeds; the search is agents/configs/search.yml, its results in
 # agents/configs/search/):
-# - The tethers' entries are SB3's PPO defaults with the wrappers and normalisation below (the
-#   rigid entry's comment says why). The bullets on n_envs 8, gSDE, target_kl and the reward
-#   floor describe the recipe both tethers shipped before (agents/configs/search/
-#   ppo_gsde_recipe.yml); the F-15 keeps its eight environments and floor, without gSDE.
+# - Every entry is SB3's PPO defaults with the wrappers and normalisation below (the rigid
+#   entry's and the F-15 entry's comments say why). The bullets on n_envs 8, gSDE, target_kl
+#   and the reward floor describe the recipe all three shipped before (agents/configs/search/
+#   ppo_gsde_recipe.yml).
 # - repeat 10 on the tethers (126 decisions per 2-orbit episode of 1,257 samples): a hold of 10
 #   samples costs the baseline law 9.936 -> 9.909 on the nominal start, a hold of 20 breaks it;
 #   repeat 5 on the F-15 (10 decisions per second, 300 per 30 s flight): the short-period mode
@@ -22,9 +22,9 @@
 # - The fixed end of an episode is a termination (the tether and F-15 docstrings): no
 #   bootstrapping past it; TimeFeature gives the agent the remaining time (rl-zoo's
 #   TimeFeatureWrapper on the fixed-length pybullet tasks).
-# - normalize: observations only (rl-zoo normalises observations on the pybullet tasks; reward
-#   normalisation stalled learning at the tumbling cost at one decision per sample, and in the
-#   search: 137 at 200k decisions).
+# - normalize: observations only on the tethers (rl-zoo normalises observations on the pybullet
+#   tasks; reward normalisation stalled learning at the tumbling cost at one decision per
+#   sample, and in the search: 137 at 200k decisions); observations and returns on the F-15.
 # - n_epochs 10, gae_lambda 0.95, clip 0.2, learning rate 3e-4, ent_coef 0: rl-zoo's Minitaur /
 #   InvertedPendulumSwingup entries (SB3's defaults); n_envs 8 (rl-zoo 8-16) with n_steps 256,
 #   2,048 decisions (16 tether episodes) per update; batch 64 (SB3's default; rl-zoo 64-128).
@@ -48,7 +48,8 @@
 # - reward_floor (agents.vec_env.RewardFloor, training only): the collapses coincide with
 #   exploratory training episodes that cost 10^3-10^4 (a loss is charged its state's cost rate
 #   for the time left), which drive the value loss to 5e7; clipping each decision's reward at
-#   -100 (-1,000 on the F-15) bounds them, while a loss still costs more than flying on.
+#   -100 (-1,000 on the F-15) bounds them, while a loss of the tether still costs more than
+#   flying on (a loss of the aircraft does not: the F-15 entry).
 # - The shipped agent is the checkpoint that scored best on the tuning seeds during training
 #   (agents.training.train, selection_seeds), as rl-zoo's EvalCallback keeps its best model;
 #   the learning curves show every evaluation, and a dot on the checkpoint shipped.
@@ -106,11 +107,18 @@ tether_env/F15Fault-v0:
   # harder of the benchmark's two scenarios. The observation is the privileged 20-component
   # layout of the filter's estimate (true flight state in Euler coordinates, true k and b of
   # both stabilator halves), so that the same agent also runs behind the SR-UKF ("rl+filter").
-  # log_std_init -3 (about 1.3 deg of stabilator): at larger exploration noise the dithering
-  # surfaces lose the aircraft within seconds and every episode teaches only the crash (rl-zoo
-  # uses -2 to -3.3 on its precise-control tasks).
-  n_timesteps: 40000
-  n_envs: 8
+  # SB3's PPO defaults as on the tethers, except (search variant sb3_defaults_200k, seed 100):
+  # - no reward floor: at -1,000 per decision it makes a loss of control cheaper than flying on
+  #   badly (about -180 per decision at 60 deg of bank, for the ~200 decisions left), so it
+  #   rewards the crash; without it a loss of control costs what flying on from there would;
+  # - the returns normalised (VecNormalize's norm_reward): they reach -4e5 per episode;
+  # - log_std_init -1 (about 7 deg of stabilator): from log std 0 the dithering surfaces lose
+  #   the aircraft within seconds, from -2 (3 deg) the run stayed at the crash's cost for 200k
+  #   decisions, from -3 (the former entry) every run did.
+  # On seed 100 the tuning-seed cost fell from the crash's (5e4) at 120k decisions to 700-1,300
+  # (the fault-unaware LQR's level) at 250k-300k, still falling; hence 400k decisions.
+  n_timesteps: 400000
+  n_envs: 1
   policy: MlpPolicy
   scenario: hard_over
   env_kwargs:
@@ -120,9 +128,8 @@ tether_env/F15Fault-v0:
     - agents.wrappers.ActionRepeat: {repeat: 5}
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: trim}
-  normalize: {norm_obs: true, norm_reward: false}
-  reward_floor: -1000.0
-  n_steps: 256
+  normalize: {norm_obs: true, norm_reward: true}
+  n_steps: 2048
   batch_size: 64
   n_epochs: 10
   gamma: 0.99
@@ -130,4 +137,4 @@ tether_env/F15Fault-v0:
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}

@@ -45,7 +45,9 @@ tether_env/RigidTetherRetrieval-v0:
   policy_kwargs: {net_arch: [64, 64]}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  n_timesteps: 25000
+  # The rigid tether's entry (same task, starts and decision horizon), without a search of
+  # its own, as PPO's.
+  n_timesteps: 150000
   n_envs: 4
   policy: MlpPolicy
   scenario: perturbed
@@ -64,12 +66,16 @@ tether_env/FlexibleTetherRetrieval-v0:
   train_freq: 1
   gradient_steps: 1
   ent_coef: auto
-  use_sde: true
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -3}
+  policy_kwargs: {net_arch: [64, 64]}
 
 tether_env/F15Fault-v0:
   # The hard-over scenario and the privileged observation of ppo.yml's F-15 entry. Few random
   # warm-up decisions (uniformly random surfaces lose the aircraft within seconds).
+  # Not retrained with PPO's F-15 lesson: search variants without the floor, the returns
+  # normalised, from gSDE at log std -1 or SB3's independent noise, stayed at or above the
+  # crash's cost at 100k decisions on seed 100 (2.6e4 at best on the tuning seeds, 7.7e4 at the
+  # end), their training episodes lengthening from 125 to 170-190 of 300 decisions; PPO flew
+  # through the hard-over only from 250k decisions (agents/configs/search/sac_*F15*.md).
   n_timesteps: 10000
   n_envs: 4
   policy: MlpPolicy

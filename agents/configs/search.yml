@@ -2,10 +2,10 @@
 # on the evaluation seeds): environment id -> algorithm -> variant -> keys replacing those of
 # the algorithm's entry in agents/configs/<algo>.yml ({} would be that entry unchanged).
 #
-# The variants are written relative to the shipped entries, except the rigid tether's: its PPO,
-# SAC and TD3 variants are relative to agents/configs/search/ppo_gsde_recipe.yml,
-# sac_gsde_recipe.yml and td3_40k_recipe.yml, the configs shipped until a variant became the
-# rigid tether's entry (their pages are written with --base-config <that file>). The variants that list
+# The variants are written relative to the shipped entries, except where a variant became the
+# entry: the rigid tether's PPO, SAC and TD3 variants and the F-15's PPO variants are relative
+# to agents/configs/search/ppo_gsde_recipe.yml, sac_gsde_recipe.yml and td3_40k_recipe.yml, the
+# configs shipped before (their pages are written with --base-config <that file>). The variants that list
 # `reward_floor: null` ran before the reward floor (agents.vec_env.RewardFloor) was added: it
 # came from the runs' training logs (PPO's value loss at 5e7 on training episodes costing 2e4);
 # the shipped runs' learning curves are the test of the floor. The others ran with it.
@@ -113,3 +113,49 @@ tether_env/F15Fault-v0:
       reward_floor: null
       batch_size: 256
       normalize: {norm_obs: true, norm_reward: true}
+    # SB3's PPO defaults as on the tethers (one env, 2,048 decisions per update, batch 64), at
+    # five times the shipped decisions, without the floor and with the returns normalised. The
+    # floor (-1,000 per decision) makes a loss of control cheaper than flying on badly (about
+    # -180 per decision at 60 deg of bank for the ~200 decisions left), so it rewards the crash;
+    # without it a loss of control costs what flying on from there would, and the return's
+    # scale (to -4e5) needs the normalisation. Exploration from log std -1 and -2 (7 and 3 deg
+    # of stabilator). sb3_defaults_200k, still improving at 200k, was continued (--timesteps
+    # 400000) and stopped at 300k decisions.
+    sb3_defaults_200k:
+      n_timesteps: 200000
+      n_envs: 1
+      n_steps: 2048
+      batch_size: 64
+      reward_floor: null
+      normalize: {norm_obs: true, norm_reward: true}
+      policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+    sb3_defaults_200k_log_std_-2:
+      n_timesteps: 200000
+      n_envs: 1
+      n_steps: 2048
+      batch_size: 64
+      reward_floor: null
+      normalize: {norm_obs: true, norm_reward: true}
+      policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
+  # The lesson of PPO's sb3_defaults_200k (no floor, returns normalised, wider independent
+  # exploration) for the off-policy algorithms, at ten times their shipped decisions.
+  sac:
+    no_floor_norm_reward_100k:
+      n_timesteps: 100000
+      reward_floor: null
+      normalize: {norm_obs: true, norm_reward: true}
+      use_sde: false
+      policy_kwargs: {net_arch: [64, 64]}
+    # SAC's independent noise starts near log std 0, as wide as the surfaces' travel; gSDE keeps
+    # a set initial width: log std -1, PPO's.
+    no_floor_norm_reward_gsde_-1_100k:
+      n_timesteps: 100000
+      reward_floor: null
+      normalize: {norm_obs: true, norm_reward: true}
+      policy_kwargs: {net_arch: [64, 64], log_std_init: -1}
+  td3:
+    no_floor_norm_reward_100k:
+      n_timesteps: 100000
+      reward_floor: null
+      normalize: {norm_obs: true, norm_reward: true}
+      action_noise_std: 0.2

@@ -37,7 +37,9 @@ tether_env/RigidTetherRetrieval-v0:
   policy_kwargs: {net_arch: [64, 64]}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  n_timesteps: 25000
+  # The rigid tether's entry (same task, starts and decision horizon), without a search of
+  # its own, as PPO's.
+  n_timesteps: 120000
   n_envs: 4
   policy: MlpPolicy
   scenario: perturbed
@@ -60,6 +62,9 @@ tether_env/FlexibleTetherRetrieval-v0:
 tether_env/F15Fault-v0:
   # The hard-over scenario and the privileged observation of ppo.yml's F-15 entry; few random
   # warm-up decisions and small action noise (about 1.5 deg of stabilator).
+  # Not retrained with PPO's F-15 lesson: the search variant without the floor, the returns
+  # normalised and action noise 0.2 stayed above the crash's cost through 100k decisions on
+  # seed 100 (agents/configs/search/td3_*F15*.md).
   n_timesteps: 10000
   n_envs: 4
   policy: MlpPolicy

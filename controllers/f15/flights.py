@@ -31,6 +31,7 @@ __all__ = [
     "FilterRun",
     "FlightRecord",
     "Manoeuvre",
+    "fault_signature",
     "fly",
     "initial_estimate",
     "run_filter",
@@ -206,6 +207,17 @@ def fly(env, seed: int, sas: ExcitationSAS) -> FlightRecord:
         onset=float(infos[0]["fault"]["faults"][0]["onset"]),
         lost=ended_in_loss(episode.infos[-1]),
     )
+
+
+def fault_signature(record: FlightRecord) -> np.ndarray:
+    """|u − (k u + b)| of the left stabilator at every step (rad): how far the deflection the
+    fault imposes lies from the one the command asks for, the only way the fault shows in the
+    flight. Zero before the onset; for a lock it is the command's distance from the locked
+    position, so a lock is unobservable while the command stays where the surface stuck.
+    ``k`` and ``b`` are the true fault parameters in force during each step."""
+    k, b = record.params[:-1, 0], record.params[:-1, 4]
+    command = record.commands[:, 0]
+    return np.abs(command - (k * command + b))
 
 
 INITIAL_ESTIMATE_STREAM = 1

@@ -1,7 +1,8 @@
-# The PPO configs as shipped until the rigid tether's entry became SB3's defaults (search
-# variant sb3_defaults_400k; agents/configs/ppo.yml is the shipped file): the base of the
-# rigid tether's PPO search variants in agents/configs/search.yml, kept so that each
-# variant's listed changes still mean what they meant when it ran. The comments below are
+# The PPO configs as shipped until the rigid tether's and the F-15's entries became SB3's
+# defaults (search variants sb3_defaults_400k and sb3_defaults_200k; agents/configs/ppo.yml is
+# the shipped file): the base of those two environments' PPO search variants in
+# agents/configs/search.yml, kept so that each variant's listed changes still mean what they
+# meant when it ran. The comments below are
 # those of that time.
 #
 # PPO hyperparameters keyed by environment id (rl-zoo layout). `scenario` names the training

@@ -112,9 +112,8 @@ tether_env/F15Fault-v0:
   #   badly (about -180 per decision at 60 deg of bank, for the ~200 decisions left), so it
   #   rewards the crash; without it a loss of control costs what flying on from there would;
   # - the returns normalised (VecNormalize's norm_reward): they reach -4e5 per episode;
-  # - log_std_init -1 (about 7 deg of stabilator): from log std 0 the dithering surfaces lose
-  #   the aircraft within seconds, from -2 (3 deg) the run stayed at the crash's cost for 200k
-  #   decisions, from -3 (the former entry) every run did.
+  # - log_std_init -1 (about 7 deg of stabilator): from -2 (3 deg) the search's run stayed at
+  #   the crash's cost for 200k decisions (variant sb3_defaults_200k_log_std_-2).
   # On seed 100 the tuning-seed cost fell from the crash's (5e4) at 120k decisions to 700-1,300
   # (the fault-unaware LQR's level) at 250k-300k, still falling; hence 400k decisions.
   n_timesteps: 400000

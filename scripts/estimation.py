@@ -445,20 +445,17 @@ def detection_by_seed(runs, flights, seeds, window_s: float = DETECTION_WINDOW_S
     and the peak of the fault's signature (controllers.f15.fault_signature, deg) over the
     first ``window_s`` after the onset: what the flight let the filter see of the fault in the
     time the detection target allows."""
-    from controllers.f15 import N_FILTER_STATE, fault_signature
-    from controllers.f15.flights import DETECTION_THRESHOLD
+    from controllers.f15.flights import detection_delay, fault_signature
 
     rows = []
     for seed, run, record in zip(seeds, runs, flights, strict=True):
-        k_hat = run.estimates[:, N_FILTER_STATE]
-        alarm = np.flatnonzero((run.t >= run.onset) & (k_hat < DETECTION_THRESHOLD))
         steps = (record.t[:-1] >= record.onset) & (record.t[:-1] < record.onset + window_s)
         signature = fault_signature(record)[steps]
         rows.append(
             {
                 "seed": int(seed),
                 "onset_s": record.onset,
-                "delay_s": float(run.t[alarm[0]] - run.onset) if alarm.size else None,
+                "delay_s": detection_delay(run),
                 "signature_peak_deg": float(signature.max() / _DEG) if signature.size else 0.0,
             }
         )
@@ -612,12 +609,12 @@ def print_table(name: str, result: dict, file=sys.stdout):
 def detection_summary(rows, slowest: int = 3) -> str:
     """One sentence on the SR-UKF's detections against the fault's signature."""
     window = DETECTION_WINDOW_S
-    in_time = [r for r in rows if r["delay_s"] is not None and r["delay_s"] <= window]
-    late = sorted(
-        (r for r in rows if r not in in_time),
-        key=lambda r: np.inf if r["delay_s"] is None else r["delay_s"],
-        reverse=True,
-    )
+
+    def delay(row):
+        return np.inf if row["delay_s"] is None else row["delay_s"]
+
+    in_time = [r for r in rows if delay(r) <= window]
+    late = sorted((r for r in rows if delay(r) > window), key=delay, reverse=True)
     text = (
         f"Detection against the fault's signature |u - (k u + b)| of the left stabilator, "
         f"peak over the first {window:g} s after the onset (SR-UKF): {len(in_time)} of "

@@ -31,6 +31,7 @@ __all__ = [
     "FilterRun",
     "FlightRecord",
     "Manoeuvre",
+    "detection_delay",
     "fault_signature",
     "fly",
     "initial_estimate",
@@ -220,6 +221,14 @@ def fault_signature(record: FlightRecord) -> np.ndarray:
     return np.abs(command - (k * command + b))
 
 
+def detection_delay(run: "FilterRun") -> float | None:
+    """Seconds from the onset to the first estimate of the left stabilator's k below
+    :data:`DETECTION_THRESHOLD` at or after it; None if it never falls below."""
+    k_hat = run.estimates[:, N_FILTER_STATE]
+    alarm = np.flatnonzero((run.t >= run.onset) & (k_hat < DETECTION_THRESHOLD))
+    return float(run.t[alarm[0]] - run.onset) if alarm.size else None
+
+
 INITIAL_ESTIMATE_STREAM = 1
 """Spawn key of a seed's random stream that draws the filters' initial estimate (the
 environment draws its start from the seed's root stream)."""
@@ -373,14 +382,13 @@ def summarise_runs(runs: Sequence[FilterRun]) -> dict:
     detections, missed, false_alarms = [], 0, 0
     for r in runs:
         k_hat = r.estimates[:, N_FILTER_STATE : N_FILTER_STATE + 2]
-        before = r.t < r.onset
-        if np.any(k_hat[before] < DETECTION_THRESHOLD):
+        if np.any(k_hat[r.t < r.onset] < DETECTION_THRESHOLD):
             false_alarms += 1
-        alarm = np.flatnonzero(~before & (k_hat[:, 0] < DETECTION_THRESHOLD))
-        if alarm.size:
-            detections.append(float(r.t[alarm[0]] - r.onset))
-        else:
+        delay = detection_delay(r)
+        if delay is None:
             missed += 1
+        else:
+            detections.append(delay)
     steps = np.concatenate([r.step_ms for r in runs])
     nis = np.concatenate([r.nis for r in runs]) if runs else np.empty(0)
     return {

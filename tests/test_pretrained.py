@@ -156,10 +156,10 @@ def _best_runs():
     return sorted(run for run, _ in best.values())
 
 
-#: Algorithms whose best shipped seed does not beat the baseline law yet: SAC and TD3 learn the
-#: retrieval (their best seeds ~12 against the law's ~11) but flatten there (docs/agents.md).
+#: Algorithms whose best shipped seed does not beat the baseline law yet: TD3 learns the
+#: retrieval (its best seed ~11 against the law's ~11) but flattens there (docs/agents.md).
 #: Strict: a retraining that beats the law fails here until the mark is removed.
-BEHIND_THE_BASELINE_LAW = {"sac", "td3"}
+BEHIND_THE_BASELINE_LAW = {"td3"}
 
 
 def _best_state_runs(env_id: str, short_of_it: set, reason: str):

@@ -14,6 +14,8 @@
 # - Update-to-data ratio 1/4 (4 environments, one gradient step per vector step) and [64, 64]
 #   networks instead of rl-zoo's 1 and [400, 300]: one gradient step of [400, 300] costs 38 ms on
 #   one core of this machine (64x64: 15 ms), so rl-zoo's recipe would take 1 h per 100k decisions.
+#   The rigid tether's entry takes SB3's default [256, 256], which the search found worth
+#   twice the wall time there.
 #   With the floor, the search on seed 100 bought little with three times the gradient steps:
 #   120k decisions at this ratio plateau at 22-24 on the tuning seeds from 50k on
 #   (budget_120k), a ratio of 1 over the 40k decisions ends at 25.6 (update_to_data_1).
@@ -22,7 +24,10 @@ tether_env/RigidTetherRetrieval-v0:
   # PPO needed): search variants independent_noise_120k (17.4 on the tuning seeds of seed 100
   # at 120k decisions, where gSDE at the same budget plateaued at 22) and
   # independent_noise_400k (14.1 at best, at 140k decisions, 15-18 from there to 240k, where it
-  # was stopped); hence 150k decisions, about 6 min per run.
+  # was stopped); hence 150k decisions. SB3's default network, 256 x 256 (search variant
+  # independent_noise_150k_256_256): below the 64 x 64 run at 12 of the 13 evaluations from
+  # 30k decisions on, 13.2 at best against 14.1, at about twice the wall time (12-13 min per
+  # run); 3-step returns, a falling learning rate and a lower entropy target did worse.
   n_timesteps: 150000
   n_envs: 4
   policy: MlpPolicy
@@ -42,11 +47,11 @@ tether_env/RigidTetherRetrieval-v0:
   train_freq: 1
   gradient_steps: 1
   ent_coef: auto
-  policy_kwargs: {net_arch: [64, 64]}
+  policy_kwargs: {net_arch: [256, 256]}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  # The rigid tether's entry (same task, starts and decision horizon), without a search of
-  # its own, as PPO's.
+  # The rigid tether's entry (same task, starts and decision horizon) as it was before its
+  # [256, 256] networks, without a search of its own; not retrained since (7.5-9 min per run).
   n_timesteps: 150000
   n_envs: 4
   policy: MlpPolicy
@@ -71,11 +76,12 @@ tether_env/FlexibleTetherRetrieval-v0:
 tether_env/F15Fault-v0:
   # The hard-over scenario and the privileged observation of ppo.yml's F-15 entry. Few random
   # warm-up decisions (uniformly random surfaces lose the aircraft within seconds).
-  # Not retrained with PPO's F-15 lesson: search variants without the floor, the returns
-  # normalised, from gSDE at log std -1 or SB3's independent noise, stayed at or above the
-  # crash's cost at 100k decisions on seed 100 (2.6e4 at best on the tuning seeds, 7.7e4 at the
-  # end), their training episodes lengthening from 125 to 170-190 of 300 decisions; PPO flew
-  # through the hard-over only from 250k decisions (agents/configs/search/sac_*F15*.md).
+  # Not retrained with PPO's F-15 lesson (no floor, the returns normalised, gSDE from log std
+  # -1), for want of compute: on seed 100 (agents/configs/search/sac_*F15*.md) that variant
+  # scored 2e4-9e4 on the tuning seeds through 410k decisions (a crash costs ~5e4), 3e3-1e4 from
+  # 440k on; its training episodes flew all 300 decisions from 430k; its best checkpoint (620k
+  # decisions, 45 min) flies the hard-over on all 10 tuning seeds at 2.9e3 (the LQR's ~600).
+  # Five such runs would take about 2.5 h of both cores.
   n_timesteps: 10000
   n_envs: 4
   policy: MlpPolicy

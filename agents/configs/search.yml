@@ -88,6 +88,28 @@ tether_env/RigidTetherRetrieval-v0:
       n_timesteps: 400000
       use_sde: false
       policy_kwargs: {net_arch: [64, 64]}
+    # The shipped entry (independent noise, 150k decisions) with one change each: 3-step
+    # returns (SB3's n_steps), the learning rate falling linearly to 0, SB3's default network
+    # (256 x 256) or a lower entropy target (-3: about a seventh of the default's action noise).
+    independent_noise_150k_3_step:
+      n_timesteps: 150000
+      use_sde: false
+      n_steps: 3
+      policy_kwargs: {net_arch: [64, 64]}
+    independent_noise_150k_lr_linear:
+      n_timesteps: 150000
+      use_sde: false
+      learning_rate: lin_7.3e-4
+      policy_kwargs: {net_arch: [64, 64]}
+    independent_noise_150k_256_256:
+      n_timesteps: 150000
+      use_sde: false
+      policy_kwargs: {net_arch: [256, 256]}
+    independent_noise_150k_target_entropy_-3:
+      n_timesteps: 150000
+      use_sde: false
+      target_entropy: -3.0
+      policy_kwargs: {net_arch: [64, 64]}
   td3:
     without_floor:
       reward_floor: null
@@ -104,6 +126,17 @@ tether_env/RigidTetherRetrieval-v0:
     noise_0.3_120k:
       n_timesteps: 120000
       action_noise_std: 0.3
+    # The shipped entry (120k decisions) with one change each: 3-step returns, the learning
+    # rate falling linearly to 0, half the action noise.
+    budget_120k_3_step:
+      n_timesteps: 120000
+      n_steps: 3
+    budget_120k_lr_linear:
+      n_timesteps: 120000
+      learning_rate: lin_1e-3
+    budget_120k_noise_0.05:
+      n_timesteps: 120000
+      action_noise_std: 0.05
 tether_env/F15Fault-v0:
   ppo:
     without_floor_batch_256:
@@ -147,7 +180,8 @@ tether_env/F15Fault-v0:
       use_sde: false
       policy_kwargs: {net_arch: [64, 64]}
     # SAC's independent noise starts near log std 0, as wide as the surfaces' travel; gSDE keeps
-    # a set initial width: log std -1, PPO's.
+    # a set initial width: log std -1, PPO's. Its training episodes still lengthening at 100k,
+    # it was continued (--timesteps 300000, 500000, then 650000).
     no_floor_norm_reward_gsde_-1_100k:
       n_timesteps: 100000
       reward_floor: null

@@ -15,8 +15,11 @@
 tether_env/RigidTetherRetrieval-v0:
   # Search variant budget_120k: three times the decisions reached 10.2 on the tuning seeds at
   # 60k decisions on seed 100 (21.5 at the end; the checkpoint selection keeps the best); a
-  # wider action noise (noise_0.3_120k) reached 14.6 at best. 2.5 min per run.
-  n_timesteps: 120000
+  # wider action noise (noise_0.3_120k) reached 14.6 at best; half the noise, 3-step returns or
+  # a falling learning rate did worse (34, 16.5, 15.4 at best). Twice that budget, 240k
+  # decisions (6-8 min per run): at 120k, three of the five shipped runs selected their
+  # last or second-to-last checkpoint on the tuning seeds, two of them at 32.
+  n_timesteps: 240000
   n_envs: 4
   policy: MlpPolicy
   scenario: perturbed
@@ -37,8 +40,8 @@ tether_env/RigidTetherRetrieval-v0:
   policy_kwargs: {net_arch: [64, 64]}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  # The rigid tether's entry (same task, starts and decision horizon), without a search of
-  # its own, as PPO's.
+  # The rigid tether's entry (same task, starts and decision horizon) as it was before its
+  # budget doubled, without a search of its own; not retrained since (4.7-5.1 min per run).
   n_timesteps: 120000
   n_envs: 4
   policy: MlpPolicy

@@ -78,10 +78,10 @@ tether_env/F15Fault-v0:
   # warm-up decisions (uniformly random surfaces lose the aircraft within seconds).
   # Not retrained with PPO's F-15 lesson (no floor, the returns normalised, gSDE from log std
   # -1), for want of compute: on seed 100 (agents/configs/search/sac_*F15*.md) that variant
-  # scored 2e4-9e4 on the tuning seeds through 410k decisions (a crash costs ~5e4), 3e3-1e4 from
-  # 440k on; its training episodes flew all 300 decisions from 430k; its best checkpoint (620k
-  # decisions, 45 min) flies the hard-over on all 10 tuning seeds at 2.9e3 (the LQR's ~600).
-  # Five such runs would take about 2.5 h of both cores.
+  # scored 2e4-9e4 on the tuning seeds from 100k to 410k decisions (a crash costs ~5e4), 3e3-1e4
+  # from 440k on; its training episodes flew all 300 decisions from 430k; its best checkpoint
+  # (620k decisions, 45 min) flies the hard-over on all 10 tuning seeds at 2.9e3 (LQR: ~600).
+  # Five such runs would take about 2.4 h of both cores (three rounds of two).
   n_timesteps: 10000
   n_envs: 4
   policy: MlpPolicy

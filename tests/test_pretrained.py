@@ -231,7 +231,8 @@ def test_best_training_seed_flies_through_the_hard_over_and_beats_the_lqr(run):
     metadata = _metadata(run)
     seeds = metadata["eval_seeds"][:3]
     agent = load_agent(run)
-    episodes = [rollout(_env(metadata), agent, seed=s) for s in seeds]
+    agent_env = _env(metadata)
+    episodes = [rollout(agent_env, agent, seed=s) for s in seeds]
     assert not any(ended_in_loss(episode.infos[-1]) for episode in episodes)
     env = PrivilegedObservation(make_env(F15, metadata["config"]["env_kwargs"]))
     lqr = TrimLQRPolicy(LinearF15Model(env.unwrapped.plant, env.unwrapped.trim))

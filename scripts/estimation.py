@@ -28,12 +28,15 @@ states a NEES counts would start exact and the ANEES at 0.6.
 Process noise: ``--tune`` fits the process noise of each row by maximum likelihood of the SR-UKF's
 innovations (:func:`controllers.filters.tuning.tune_process_noise`, one scale per block of
 :data:`controllers.f15.estimation.PROCESS_NOISE_GROUPS`) over whole training flights
-:data:`TRAINING_SEEDS`, the fault included; then caps the random walk of the stabilator gains
-where the likelihood's lets the estimated gain fall below the detection threshold before the
-fault on the training flights :data:`QUIET_SEEDS` (:func:`cap_gain_walk`: the likelihood does
-not see false alarms); and writes both to :data:`PROCESS_NOISE_FILE`. Every filter of the row
-then runs with the capped noise (``--noise tuned``, the default; ``--noise default`` runs the
-model's untuned values). The training flights are disjoint from the evaluation seeds.
+:data:`TRAINING_SEEDS`, the fault included; then chooses the fault detector's threshold on
+k̂_left among :data:`DETECTION_THRESHOLDS` together with a cap on the random walk of the
+stabilator gains, where the likelihood's lets the estimated gain fall below the threshold before
+the fault, on the training flights :data:`QUIET_SEEDS` (:func:`tune_detection`: the likelihood
+does not see false alarms; the threshold with the shortest longest detection delay); and writes
+them to :data:`PROCESS_NOISE_FILE`. Every filter of the row then runs with the capped noise and
+is judged with the chosen threshold (``--noise tuned``, the default; ``--noise default`` runs
+the model's untuned values and the default threshold). The training flights are disjoint from
+the evaluation seeds.
 
 ``--noise switched`` runs two regimes switched by each filter's own fault alarm
 (:meth:`controllers.f15.F15EstimationModel.make_alarmed_filter`): the tuned noise times one
@@ -235,14 +238,13 @@ def scale_gain_walk(process_std, factor: float) -> np.ndarray:
 
 
 def cap_gain_walk(
-    scenario: str, seeds, episode_time: float, process_std, halvings: int = 10
+    model, flights, starts, process_std, threshold: float, halvings: int = 10
 ) -> dict:
     """The factor on the random walk of the stabilator gains (the ``k`` block of
     :data:`~controllers.f15.estimation.PROCESS_NOISE_GROUPS` in ``process_std``) that keeps
     the SR-UKF free of false alarms before the fault: the largest f in [1e-3, 1] for which the
-    estimated gain of either half stays at or above the detection threshold
-    (:data:`~controllers.f15.flights.DETECTION_THRESHOLD`) over the pre-fault part of every
-    flight of ``seeds`` (a JSON-ready entry).
+    estimated gain of either half stays at or above ``threshold`` over the pre-fault part of
+    every one of ``flights`` (filters from ``starts``; a JSON-ready entry).
 
     The likelihood of the innovations does not see false alarms: where the prior model is
     wrong (the JSBSim truth) it can prefer a gain walk that absorbs the model's error, and the
@@ -251,46 +253,127 @@ def cap_gain_walk(
     bisections of log f. f = 1 when the walk already passes (one evaluation)."""
     from controllers.f15 import run_filter
     from controllers.f15.estimation import PROCESS_NOISE_GROUPS
-    from controllers.f15.flights import DETECTION_THRESHOLD
 
-    model, flights, starts = training_flights(scenario, seeds, episode_time, pre_fault=True)
+    heads = [f.head(int(np.count_nonzero(f.t < f.onset))) for f in flights]
     gains = np.asarray(PROCESS_NOISE_GROUPS["k"])
 
     def lowest_gain(factor):
         Q = np.diag(scale_gain_walk(process_std, factor) ** 2)
         runs = [
-            run_filter(model.make_filter(TUNED_FILTER, Q, x0=start), model, flight)
-            for flight, start in zip(flights, starts, strict=True)
+            run_filter(model.make_filter(TUNED_FILTER, Q, x0=start), model, head)
+            for head, start in zip(heads, starts, strict=True)
         ]
         return float(min(np.nanmin(run.estimates[:, gains]) for run in runs))
 
     lowest, evaluations = lowest_gain(1.0), 1
     factor, beyond = 1.0, None  # beyond: the lowest gain at the smallest failing factor tried
-    if lowest < DETECTION_THRESHOLD:
+    if lowest < threshold:
         passing, failing, beyond = np.log(1e-3), 0.0, lowest
         lowest, evaluations = lowest_gain(np.exp(passing)), 2
-        if lowest >= DETECTION_THRESHOLD:
+        if lowest >= threshold:
             for _ in range(halvings):
                 middle = 0.5 * (passing + failing)
                 value, evaluations = lowest_gain(np.exp(middle)), evaluations + 1
-                if value >= DETECTION_THRESHOLD:
+                if value >= threshold:
                     passing, lowest = middle, value
                 else:
                     failing, beyond = middle, value
         factor = float(np.exp(passing))
-    success = lowest >= DETECTION_THRESHOLD
+    success = lowest >= threshold
     return {
         "factor": factor,
         "lowest_gain_pre_fault": lowest,
         "lowest_gain_beyond": beyond,
-        "threshold": DETECTION_THRESHOLD,
-        "training_seeds": list(seeds),
+        "threshold": threshold,
         "evaluations": evaluations,
         "success": bool(success),
         "message": "no pre-fault gain estimate below the threshold"
         if success
         else f"the gain estimate falls below the threshold even at f = {factor:.3g}",
     }
+
+
+DETECTION_THRESHOLDS = (0.5, 0.6, 0.7, 0.8)
+"""Candidate thresholds of the fault detector k̂_left < T (:func:`tune_detection`). They stop
+at 0.8: on our own truth the healthy gain's estimate falls to 0.906 before the fault on the
+training flights, and a detector needs a margin from the healthy gain that the training
+flights do not measure."""
+
+
+def tune_detection(
+    scenario: str,
+    seeds,
+    episode_time: float,
+    process_std,
+    thresholds=DETECTION_THRESHOLDS,
+) -> dict:
+    """The detection threshold of a row and the gain walk that goes with it, chosen on the whole
+    flights of ``seeds``, fault included (a JSON-ready entry).
+
+    For each candidate T of ``thresholds`` the gain walk of ``process_std`` is capped against
+    pre-fault false alarms at T (:func:`cap_gain_walk`); the SR-UKF with that walk then flies
+    every flight and the detection delay is the time from the onset to the first k̂_left < T.
+    A lower threshold needs a wider walk to be reached and a higher one a narrower walk to stay
+    clear of it, so the delay has no monotone trend to rely on. Chosen: among the candidates
+    whose cap succeeds, the fewest missed detections, then the shortest longest delay, then
+    the shortest median delay; an exact tie goes to the lower threshold."""
+    from controllers.f15 import run_filter
+    from controllers.f15.flights import detection_delay
+
+    model, flights, starts = training_flights(scenario, seeds, episode_time)
+    candidates = []
+    for threshold in thresholds:
+        cap = cap_gain_walk(model, flights, starts, process_std, threshold)
+        Q = np.diag(scale_gain_walk(process_std, cap["factor"]) ** 2)
+        delays = [
+            detection_delay(
+                run_filter(model.make_filter(TUNED_FILTER, Q, x0=start), model, flight),
+                threshold,
+            )
+            for flight, start in zip(flights, starts, strict=True)
+        ]
+        found = [d for d in delays if d is not None]
+        candidates.append(
+            {
+                "threshold": threshold,
+                "gain_walk_cap": cap,
+                "missed": len(delays) - len(found),
+                "delay_max_s": max(found) if found else None,
+                "delay_median_s": float(np.median(found)) if found else None,
+            }
+        )
+
+    def rank(candidate):
+        longest, median = candidate["delay_max_s"], candidate["delay_median_s"]
+        return (
+            candidate["missed"],
+            np.inf if longest is None else longest,
+            np.inf if median is None else median,
+            candidate["threshold"],
+        )
+
+    eligible = [c for c in candidates if c["gain_walk_cap"]["success"]]
+    chosen = min(eligible or candidates, key=rank)
+    return {
+        "threshold": chosen["threshold"],
+        "gain_walk_cap": chosen["gain_walk_cap"],
+        "candidates": candidates,
+        "training_seeds": list(seeds),
+        "success": bool(eligible),
+        "message": f"threshold {chosen['threshold']}: longest training delay "
+        f"{_fmt(chosen['delay_max_s'])} s, {chosen['missed']} missed"
+        if eligible
+        else "no candidate threshold keeps the training flights free of false alarms",
+    }
+
+
+def load_detection_threshold(scenario: str, path: Path = PROCESS_NOISE_FILE) -> float:
+    """The detection threshold ``--tune`` chose for a row (the default
+    :data:`~controllers.f15.flights.DETECTION_THRESHOLD` where the row's entry has none)."""
+    from controllers.f15.flights import DETECTION_THRESHOLD
+
+    entry = json.loads(path.read_text()).get(scenario, {}) if path.exists() else {}
+    return float(entry.get("detection", {}).get("threshold", DETECTION_THRESHOLD))
 
 
 def tune_quiet_scale(scenario: str, seeds, episode_time: float, process_std, maxfev: int) -> dict:
@@ -366,6 +449,7 @@ def run_scenario(
     onset=ESTIMATION_ONSET_S,
     process_std=None,
     quiet_std=None,
+    detection_threshold: float | None = None,
 ):
     """Figures of every filter in one scenario, and the runs of the first seed (for plots).
 
@@ -373,7 +457,9 @@ def run_scenario(
     ``filterpy_steps`` steps (all when None), and is compared with our SR-UKF on the same
     noise (the alert noise throughout). ``process_std``: the filters' process noise (default:
     the model's); ``quiet_std``: the quiet regime's, which makes every filter of ours switch
-    to ``process_std`` at its fault alarm (None: no switch)."""
+    to ``process_std`` at its fault alarm (None: no switch); ``detection_threshold``: the
+    fault detector's threshold on k̂_left (default
+    :data:`~controllers.f15.flights.DETECTION_THRESHOLD`)."""
     from controllers.f15 import (
         FILTER_KINDS,
         ExcitationSAS,
@@ -382,7 +468,10 @@ def run_scenario(
         run_filter,
         summarise_runs,
     )
+    from controllers.f15.flights import DETECTION_THRESHOLD
 
+    if detection_threshold is None:
+        detection_threshold = DETECTION_THRESHOLD
     env = make_env(scenario, episode_time, onset)
     suite = env.config["sensors"]
     model = make_model(scenario, env, process_std)
@@ -416,7 +505,7 @@ def run_scenario(
             ours = same_noise.estimates[: len(peer_record.t)]
             scale = np.maximum(1.0, np.abs(ours))
             agreement.append(float(np.nanmax(np.abs(peer.estimates - ours) / scale)))
-    filters = {kind: summarise_runs(r) for kind, r in runs.items() if r}
+    filters = {kind: summarise_runs(r, detection_threshold) for kind, r in runs.items() if r}
     for kind, kind_runs in runs.items():
         if kind_runs:
             filters[kind]["consistency"] = consistency(kind_runs, flights, model.sizes)
@@ -428,9 +517,10 @@ def run_scenario(
         "truth": SCENARIOS[scenario][1],
         "seeds": list(seeds),
         "lost_aircraft": int(sum(f.lost for f in flights)),
+        "detection_threshold": detection_threshold,
         "filters": filters,
     }
-    out["detection_by_seed"] = detection_by_seed(runs["srukf"], flights, seeds)
+    out["detection_by_seed"] = detection_by_seed(runs["srukf"], flights, seeds, detection_threshold)
     if agreement:
         fp, sr = filters["filterpy_ukf"]["ms_per_step"], filters["srukf"]["ms_per_step"]
         out["filterpy_vs_srukf"] = {
@@ -440,11 +530,13 @@ def run_scenario(
     return out, flights[0], {kind: r[0] for kind, r in runs.items() if r}
 
 
-def detection_by_seed(runs, flights, seeds, window_s: float = DETECTION_WINDOW_S) -> list[dict]:
-    """Per seed: the onset, the SR-UKF's detection delay (s after the onset; None if missed)
-    and the peak of the fault's signature (controllers.f15.fault_signature, deg) over the
-    first ``window_s`` after the onset: what the flight let the filter see of the fault in the
-    time the detection target allows."""
+def detection_by_seed(
+    runs, flights, seeds, threshold: float, window_s: float = DETECTION_WINDOW_S
+) -> list[dict]:
+    """Per seed: the onset, the SR-UKF's detection delay at ``threshold`` (s after the onset;
+    None if missed) and the peak of the fault's signature (controllers.f15.fault_signature,
+    deg) over the first ``window_s`` after the onset: what the flight let the filter see of
+    the fault in the time the detection target allows."""
     from controllers.f15.flights import detection_delay, fault_signature
 
     rows = []
@@ -455,7 +547,7 @@ def detection_by_seed(runs, flights, seeds, window_s: float = DETECTION_WINDOW_S
             {
                 "seed": int(seed),
                 "onset_s": record.onset,
-                "delay_s": detection_delay(run),
+                "delay_s": detection_delay(run, threshold),
                 "signature_peak_deg": float(signature.max() / _DEG) if signature.size else 0.0,
             }
         )
@@ -552,7 +644,9 @@ def print_table(name: str, result: dict, file=sys.stdout):
     print(
         f"RMSE pre-fault (V ft/s, alpha deg, attitude deg), k and b (deg) of the left stabilator "
         f"post-fault; ANEES 95% band for the srukf seed count [{band[0]:.3f}, {band[1]:.3f}]; "
-        "t_det median s after onset; FA false alarms; fb fallbacks; div divergences.",
+        f"t_det median s after onset to the first estimated k of the left stabilator below "
+        f"{result['detection_threshold']:g}; FA false alarms (k of either half below it "
+        "before the onset); fb fallbacks; div divergences.",
         file=file,
     )
     print(
@@ -754,12 +848,14 @@ def main(argv=None):
         "--tune",
         nargs="?",
         const="all",
-        choices=("all", "quiet"),
+        choices=("all", "detection", "quiet"),
         help=f"tune the process noise of the --scenarios (the alert regime's by maximum "
-        f"likelihood on the training seeds {TRAINING_SEEDS}, its gain walk capped against "
-        f"false alarms and the quiet regime's, both on the pre-fault part of seeds "
-        f"{QUIET_SEEDS[0]}-{QUIET_SEEDS[-1]}; 'quiet': only the quiet regime's, from the alert "
-        "noise in --noise-file), write it to --noise-file, then stop",
+        f"likelihood on the training seeds {TRAINING_SEEDS}; the detection threshold among "
+        f"{DETECTION_THRESHOLDS} and its gain walk cap against false alarms, on the whole "
+        f"flights {QUIET_SEEDS[0]}-{QUIET_SEEDS[-1]}; the quiet regime's on their pre-fault "
+        "part), write it to --noise-file, then stop; 'detection': from the threshold on, "
+        "from the likelihood's noise in --noise-file; 'quiet': only the quiet regime's, from "
+        "the alert noise in --noise-file",
     )
     parser.add_argument(
         "--tune-evaluations",
@@ -789,20 +885,22 @@ def main(argv=None):
         entries = json.loads(args.noise_file.read_text()) if args.noise_file.exists() else {}
         for name in args.scenarios:
             if args.tune == "all":
-                entry = tune_scenario(
+                entries[name] = tune_scenario(
                     name, TRAINING_SEEDS, args.episode_time, args.tune_evaluations
                 )
-                likelihood_std = entry["likelihood_process_std"]
-                cap = cap_gain_walk(name, QUIET_SEEDS, args.episode_time, likelihood_std)
-                if not cap["success"]:
-                    print(f"warning: {name}: {cap['message']}", file=sys.stderr)
-                entries[name] = {
-                    **entry,
-                    "gain_walk_cap": cap,
-                    "process_std": scale_gain_walk(likelihood_std, cap["factor"]).tolist(),
-                }
             elif name not in entries:
-                parser.error(f"--tune quiet: no alert noise for {name} in {args.noise_file}")
+                parser.error(f"--tune {args.tune}: no tuned noise for {name} in {args.noise_file}")
+            if args.tune in ("all", "detection"):
+                likelihood_std = entries[name]["likelihood_process_std"]
+                detection = tune_detection(name, QUIET_SEEDS, args.episode_time, likelihood_std)
+                if not detection["success"]:
+                    print(f"warning: {name}: {detection['message']}", file=sys.stderr)
+                cap = detection["gain_walk_cap"]
+                entries[name].update(
+                    detection=detection,
+                    gain_walk_cap={**cap, "training_seeds": detection["training_seeds"]},
+                    process_std=scale_gain_walk(likelihood_std, cap["factor"]).tolist(),
+                )
             entries[name]["quiet"] = tune_quiet_scale(
                 name,
                 QUIET_SEEDS,
@@ -823,9 +921,10 @@ def main(argv=None):
     results, examples = {}, {}
     for name in args.scenarios:
         jsbsim_truth = SCENARIOS[name][1] == "jsbsim"
-        process_std = quiet_std = None
+        process_std = quiet_std = threshold = None
         if args.noise in ("switched", "tuned"):
             process_std = load_process_noise(name, args.noise_file)
+            threshold = load_detection_threshold(name, args.noise_file)
         if args.noise == "switched":
             quiet_std = load_process_noise(name, args.noise_file, regime="quiet")
         result, record, runs = run_scenario(
@@ -837,6 +936,7 @@ def main(argv=None):
             args.onset,
             process_std,
             quiet_std,
+            threshold,
         )
         if process_std is not None:
             entry = json.loads(args.noise_file.read_text())[name]
@@ -847,6 +947,17 @@ def main(argv=None):
                 label += (
                     f", the gain walk then times {cap['factor']:.3g} (no pre-fault k below "
                     f"{cap['threshold']} on seeds {seeds_c[0]}-{seeds_c[-1]})"
+                )
+            if "detection" in entry:
+                detection = entry["detection"]
+                seeds_d = detection["training_seeds"]
+                tried = ", ".join(
+                    f"{c['threshold']:g}: {_fmt(c['delay_max_s'])} s"
+                    for c in detection["candidates"]
+                )
+                label += (
+                    f"; detection threshold {detection['threshold']:g}, the shortest longest "
+                    f"delay on seeds {seeds_d[0]}-{seeds_d[-1]} ({tried})"
                 )
             if quiet_std is not None:
                 quiet = entry["quiet"]

@@ -227,8 +227,8 @@ def report(results: dict, args) -> str:
         "better, E: the EKF is. ANEES post-fault of the SR-UKF / the EKF. div: divergent seeds "
         "of each filter, in brackets the seeds where only that filter diverged (S or E: "
         "significantly fewer, exact sign test on those seeds). fb: the filters' numerical "
-        "fallbacks. t_det: median detection time after the onset (first estimated k < 0.5), "
-        "missed: seeds without detection.",
+        "fallbacks. t_det: median detection time after the onset (first estimated k of the "
+        f"left stabilator below {args.detection_threshold:g}), missed: seeds without detection.",
         "Where a filter wins significantly:",
         "\n".join(wins(results)),
     ]
@@ -277,8 +277,9 @@ def main(argv=None):
     parser.add_argument(
         "--noise-row",
         metavar="ROW",
-        help="process noise of the filters: ROW's tuned noise in --noise-file (written by "
-        "scripts/estimation.py --tune, e.g. A); default: the model's untuned noise",
+        help="process noise of the filters and the detection threshold: ROW's tuned ones in "
+        "--noise-file (written by scripts/estimation.py --tune, e.g. A); default: the model's "
+        "untuned noise and controllers.f15.flights.DETECTION_THRESHOLD",
     )
     parser.add_argument(
         "--noise-file",
@@ -303,15 +304,17 @@ def main(argv=None):
     pin_single_thread()
     from tqdm import tqdm
 
+    from controllers.f15.flights import DETECTION_THRESHOLD
     from controllers.f15.sweep import MAP_CELLS, Cell, run_map
 
     cells = [Cell.from_name(n) for n in args.cells] if args.cells else list(MAP_CELLS)
-    process_std = None
+    process_std, args.detection_threshold = None, DETECTION_THRESHOLD
     if args.noise_row is not None:
         entries = json.loads(args.noise_file.read_text()) if args.noise_file.exists() else {}
         if args.noise_row not in entries:
             parser.error(f"no tuned process noise for {args.noise_row!r} in {args.noise_file}")
         process_std = entries[args.noise_row]["process_std"]
+        args.detection_threshold = entries[args.noise_row]["detection"]["threshold"]
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     with tqdm(total=len(cells) * args.seeds, desc="cell x seed", file=sys.stderr) as bar:
         results = run_map(
@@ -322,11 +325,13 @@ def main(argv=None):
             tuple(args.onset),
             bar.update,
             process_std,
+            args.detection_threshold,
         )
     text = report(results, args)
     print(text, file=sys.stderr if args.json == "-" else sys.stdout)
     document = {
         "process_noise": args.noise_row or "default",
+        "detection_threshold": args.detection_threshold,
         "seeds": list(seeds),
         "episode_time": args.episode_time,
         "onset": list(args.onset),

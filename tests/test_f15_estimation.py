@@ -13,6 +13,7 @@ from controllers.f15 import (
     ExcitationSAS,
     F15EstimationModel,
     FilterRun,
+    detection_delay,
     fault_signature,
     fly,
     run_filter,
@@ -402,11 +403,12 @@ def test_gain_walk_cap_is_the_boundary_of_the_pre_fault_false_alarms():
     gains = PROCESS_NOISE_GROUPS["k"]
     wide = DEFAULT_PROCESS_STD.copy()
     wide[gains] *= 30.0
-    cap = script.cap_gain_walk("A", seeds, episode_time, wide, halvings=5)
+    model, flights, starts = script.training_flights("A", seeds, episode_time)
+    cap = script.cap_gain_walk(model, flights, starts, wide, DETECTION_THRESHOLD, halvings=5)
     assert cap["success"] and cap["evaluations"] == 7
     assert cap["lowest_gain_pre_fault"] >= DETECTION_THRESHOLD > cap["lowest_gain_beyond"]
     assert 1e-3 < cap["factor"] < 1.0
-    model, flights, _ = script.training_flights("A", seeds, episode_time, pre_fault=True)
+    _, heads, _ = script.training_flights("A", seeds, episode_time, pre_fault=True)
     Q = np.diag(script.scale_gain_walk(wide, cap["factor"]) ** 2)
     lowest = min(
         np.nanmin(
@@ -414,8 +416,59 @@ def test_gain_walk_cap_is_the_boundary_of_the_pre_fault_false_alarms():
                 model.make_filter("srukf", Q, x0=initial_estimate(model, s)), model, f
             ).estimates[:, gains]
         )
-        for s, f in zip(seeds, flights, strict=True)
+        for s, f in zip(seeds, heads, strict=True)
     )
     assert lowest == cap["lowest_gain_pre_fault"]
-    kept = script.cap_gain_walk("A", seeds, episode_time, DEFAULT_PROCESS_STD)
+    kept = script.cap_gain_walk(model, flights, starts, DEFAULT_PROCESS_STD, DETECTION_THRESHOLD)
     assert kept["factor"] == 1.0 and kept["evaluations"] == 1 and kept["lowest_gain_beyond"] is None
+
+
+def test_detection_delay_is_where_the_gain_estimate_crosses_the_threshold():
+    """k̂_left ramps from 1 at the onset to 0 one second later: the first estimate below a
+    threshold T comes (1 - T) s after the onset, to one step; a dip of the right half's k̂ to
+    0.7 before the onset is a false alarm only for thresholds above it."""
+    rng = np.random.default_rng(3)
+    run = _synthetic_run(rng, std=np.full(N_AUGMENTED, 1e-6))
+    after = run.t - run.onset
+    run.estimates[:, N_FILTER_STATE] = np.clip(1.0 - np.maximum(after, 0.0), 0.0, 1.0)
+    run.estimates[run.t < 1.0, N_FILTER_STATE + 1] = 0.7
+    for threshold, false_alarms in ((0.5, 0), (0.8, 1)):
+        # The first step strictly below T, at most one step (0.02 s) past the crossing.
+        assert 1.0 - threshold < detection_delay(run, threshold) <= 1.0 - threshold + 0.02 + 1e-9
+        summary = summarise_runs([run], threshold)
+        assert summary["false_alarms"] == false_alarms
+        assert summary["detection_threshold"] == threshold
+        assert summary["t_detect_s"]["max"] == detection_delay(run, threshold)
+
+
+def test_detection_tuning_picks_the_fastest_threshold_free_of_false_alarms():
+    """On two training flights with a gain walk wide enough to false-alarm at every candidate:
+    each candidate's cap keeps the pre-fault k̂ at or above its threshold, its delays are the
+    first crossings of a filter run with the capped walk, and the chosen threshold has the
+    shortest longest delay among the candidates that detect every fault."""
+    from controllers.f15 import initial_estimate, run_filter
+
+    script = load_script("estimation.py")
+    seeds, episode_time, thresholds = (1000, 1001), 12.0, (0.5, 0.8)
+    wide = DEFAULT_PROCESS_STD.copy()
+    wide[PROCESS_NOISE_GROUPS["k"]] *= 30.0
+    tuned = script.tune_detection("A", seeds, episode_time, wide, thresholds)
+    assert tuned["success"] and [c["threshold"] for c in tuned["candidates"]] == list(thresholds)
+    model, flights, _ = script.training_flights("A", seeds, episode_time)
+    for candidate in tuned["candidates"]:
+        cap = candidate["gain_walk_cap"]
+        assert cap["success"] and cap["lowest_gain_pre_fault"] >= candidate["threshold"]
+        Q = np.diag(script.scale_gain_walk(wide, cap["factor"]) ** 2)
+        delays = []
+        for seed, flight in zip(seeds, flights, strict=True):
+            run = run_filter(
+                model.make_filter("srukf", Q, x0=initial_estimate(model, seed)), model, flight
+            )
+            k_hat = run.estimates[:, N_FILTER_STATE]
+            crossed = np.flatnonzero((run.t >= run.onset) & (k_hat < candidate["threshold"]))
+            delays.append(run.t[crossed[0]] - run.onset)
+        assert candidate["missed"] == 0
+        assert candidate["delay_max_s"] == pytest.approx(max(delays), abs=1e-12)
+    fastest = min(tuned["candidates"], key=lambda c: c["delay_max_s"])
+    assert tuned["threshold"] == fastest["threshold"]
+    assert tuned["gain_walk_cap"] == fastest["gain_walk_cap"]

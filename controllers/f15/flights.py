@@ -46,6 +46,8 @@ WINDOWS = ("pre_fault", "transient", "post_fault")
 NEES_STATES = np.arange(10)
 TRANSIENT_S = 5.0
 DETECTION_THRESHOLD = 0.5
+"""Default threshold of the fault detector k̂_left < T: halfway between a healthy gain and a
+dead surface. A tuned estimation row carries its own, chosen on training flights."""
 
 # Filter-state indices of the groups reported, and the scale that turns them into report units.
 STATE_GROUPS = {
@@ -221,11 +223,11 @@ def fault_signature(record: FlightRecord) -> np.ndarray:
     return np.abs(command - (k * command + b))
 
 
-def detection_delay(run: "FilterRun") -> float | None:
+def detection_delay(run: "FilterRun", threshold: float = DETECTION_THRESHOLD) -> float | None:
     """Seconds from the onset to the first estimate of the left stabilator's k below
-    :data:`DETECTION_THRESHOLD` at or after it; None if it never falls below."""
+    ``threshold`` at or after it; None if it never falls below."""
     k_hat = run.estimates[:, N_FILTER_STATE]
-    alarm = np.flatnonzero((run.t >= run.onset) & (k_hat < DETECTION_THRESHOLD))
+    alarm = np.flatnonzero((run.t >= run.onset) & (k_hat < threshold))
     return float(run.t[alarm[0]] - run.onset) if alarm.size else None
 
 
@@ -336,7 +338,9 @@ def _alpha_errors(run):
     return np.arctan2(est[:, 2], est[:, 0]) - np.arctan2(true[:, 2], true[:, 0])
 
 
-def summarise_runs(runs: Sequence[FilterRun]) -> dict:
+def summarise_runs(
+    runs: Sequence[FilterRun], detection_threshold: float = DETECTION_THRESHOLD
+) -> dict:
     """Benchmark figures of one filter over the runs of one scenario (a JSON-ready dict).
 
     - ``rmse``: per state group (velocity, rates, attitude, altitude, α) and per fault parameter,
@@ -348,9 +352,10 @@ def summarise_runs(runs: Sequence[FilterRun]) -> dict:
       with N n degrees of freedom; ``share_in_band``: per window, the share of runs whose own
       time-averaged NEES / n lies in that band (lenient for one run: time-averaging narrows it).
     - ``anis``: mean NIS per measured channel over every update (1 for a consistent filter).
-    - ``t_detect_s``: time from onset to the first k̂ of the left stabilator below 0.5 (median,
-      max over detected runs, and the count missed); ``false_alarms``: runs in which any
-      estimated stabilator k fell below 0.5 before the onset.
+    - ``t_detect_s``: time from onset to the first k̂ of the left stabilator below
+      ``detection_threshold`` (median, max over detected runs, and the count missed);
+      ``false_alarms``: runs in which any estimated stabilator k fell below it before the
+      onset; ``detection_threshold``: the threshold.
     - ``ms_per_step``: wall time of predict + update (median, p95); ``fallbacks``: numerical
       fallbacks counted by the filter; ``divergences``: runs that diverged (see
       :func:`run_filter`).
@@ -382,9 +387,9 @@ def summarise_runs(runs: Sequence[FilterRun]) -> dict:
     detections, missed, false_alarms = [], 0, 0
     for r in runs:
         k_hat = r.estimates[:, N_FILTER_STATE : N_FILTER_STATE + 2]
-        if np.any(k_hat[r.t < r.onset] < DETECTION_THRESHOLD):
+        if np.any(k_hat[r.t < r.onset] < detection_threshold):
             false_alarms += 1
-        delay = detection_delay(r)
+        delay = detection_delay(r, detection_threshold)
         if delay is None:
             missed += 1
         else:
@@ -404,6 +409,7 @@ def summarise_runs(runs: Sequence[FilterRun]) -> dict:
             "missed": missed,
         },
         "false_alarms": false_alarms,
+        "detection_threshold": detection_threshold,
         "ms_per_step": {
             "median": float(np.median(steps)),
             "p95": float(np.percentile(steps, 95)),

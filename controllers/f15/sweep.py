@@ -32,6 +32,7 @@ import scipy.stats
 
 from controllers.f15.estimation import N_FILTER_STATE, F15EstimationModel
 from controllers.f15.flights import (
+    DETECTION_THRESHOLD,
     NEES_STATES,
     STATE_GROUPS,
     TRANSIENT_S,
@@ -350,8 +351,11 @@ def paired_divergences(ours: Sequence[bool], reference: Sequence[bool]) -> dict:
     }
 
 
-def summarise_cell(cell: Cell, results: Sequence[SeedResult]) -> dict:
-    """The figures of one cell over its seeds (a JSON-ready dict).
+def summarise_cell(
+    cell: Cell, results: Sequence[SeedResult], detection_threshold: float = DETECTION_THRESHOLD
+) -> dict:
+    """The figures of one cell over its seeds (a JSON-ready dict), with the fault detector
+    k̂_left < ``detection_threshold``.
 
     - ``flights_lost``: flights the environment ended (loss of control); ``out_of_envelope``:
       flights whose load factor left :data:`LOAD_FACTOR_LIMITS`; ``alpha_max_deg`` and
@@ -370,7 +374,7 @@ def summarise_cell(cell: Cell, results: Sequence[SeedResult]) -> dict:
     squares = {k: [_squared_errors(results[i].runs[k]) for i in paired] for k in MAP_FILTERS}
     filters = {}
     for kind in MAP_FILTERS:
-        summary = summarise_runs([r.runs[kind] for r in results])
+        summary = summarise_runs([r.runs[kind] for r in results], detection_threshold)
         pooled = {}
         for metric in METRICS:
             values = np.concatenate([s[metric] for s in squares[kind]]) if paired else []
@@ -437,13 +441,15 @@ def run_map(
     onset: tuple[float, float] = ESTIMATION_ONSET_S,
     progress: Callable[[], None] | None = None,
     process_std: Sequence[float] | None = None,
+    detection_threshold: float = DETECTION_THRESHOLD,
 ) -> dict[str, dict]:
     """:func:`summarise_cell` of every cell over ``seeds``, by cell name.
 
     One task per (cell, seed) on ``workers`` processes (each pinned to one thread); a cell is
     summarised as soon as its last seed is back, so only a few cells' runs are held at once.
     The figures do not depend on ``workers``. ``progress`` is called once per finished task;
-    ``process_std``: the filters' process noise (the model's default when None).
+    ``process_std``: the filters' process noise (the model's default when None);
+    ``detection_threshold``: the fault detector's threshold on k̂_left.
     """
     seeds = [int(s) for s in seeds]
     options = (float(episode_time), tuple(onset), process_std)
@@ -455,7 +461,7 @@ def run_map(
         for cell, result in results:
             pending[cell].append(result)
             if len(pending[cell]) == len(seeds):
-                out[cell.name] = summarise_cell(cell, pending.pop(cell))
+                out[cell.name] = summarise_cell(cell, pending.pop(cell), detection_threshold)
             if progress is not None:
                 progress()
 

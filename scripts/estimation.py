@@ -158,6 +158,11 @@ def load_process_noise(
     return np.array(entry["process_std"])
 
 
+def pre_fault_part(flight):
+    """The steps of a flight record before its fault's onset."""
+    return flight.head(int(np.count_nonzero(flight.t < flight.onset)))
+
+
 def training_flights(scenario: str, seeds, episode_time: float, *, pre_fault: bool = False):
     """The filters' model of a row, its flights of ``seeds`` flown with the excitation SAS
     (with ``pre_fault`` only the part before the fault's onset) and each flight's initial
@@ -171,7 +176,7 @@ def training_flights(scenario: str, seeds, episode_time: float, *, pre_fault: bo
     for seed in seeds:
         flight = fly(env, seed, ExcitationSAS(env.plant, env.trim, suite, dt=env.dt))
         if pre_fault:
-            flight = flight.head(int(np.count_nonzero(flight.t < flight.onset)))
+            flight = pre_fault_part(flight)
         flights.append(flight)
     return model, flights, [initial_estimate(model, seed) for seed in seeds]
 
@@ -254,7 +259,7 @@ def cap_gain_walk(
     from controllers.f15 import run_filter
     from controllers.f15.estimation import PROCESS_NOISE_GROUPS
 
-    heads = [f.head(int(np.count_nonzero(f.t < f.onset))) for f in flights]
+    heads = [pre_fault_part(flight) for flight in flights]
     gains = np.asarray(PROCESS_NOISE_GROUPS["k"])
 
     def lowest_gain(factor):

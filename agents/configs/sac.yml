@@ -14,8 +14,8 @@
 # - Update-to-data ratio 1/4 (4 environments, one gradient step per vector step) and [64, 64]
 #   networks instead of rl-zoo's 1 and [400, 300]: one gradient step of [400, 300] costs 38 ms on
 #   one core of this machine (64x64: 15 ms), so rl-zoo's recipe would take 1 h per 100k decisions.
-#   The rigid tether's entry takes SB3's default [256, 256], which the search found worth
-#   twice the wall time there.
+#   The tethers' entries take SB3's default [256, 256], which the rigid tether's search found
+#   worth twice the wall time.
 #   With the floor, the search on seed 100 bought little with three times the gradient steps:
 #   120k decisions at this ratio plateau at 22-24 on the tuning seeds from 50k on
 #   (budget_120k), a ratio of 1 over the 40k decisions ends at 25.6 (update_to_data_1).
@@ -50,8 +50,8 @@ tether_env/RigidTetherRetrieval-v0:
   policy_kwargs: {net_arch: [256, 256]}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  # The rigid tether's entry (same task, starts and decision horizon) as it was before its
-  # [256, 256] networks, without a search of its own; not retrained since (7.5-9 min per run).
+  # The rigid tether's entry (same task, starts and decision horizon), without a search of
+  # its own.
   n_timesteps: 150000
   n_envs: 4
   policy: MlpPolicy
@@ -71,7 +71,7 @@ tether_env/FlexibleTetherRetrieval-v0:
   train_freq: 1
   gradient_steps: 1
   ent_coef: auto
-  policy_kwargs: {net_arch: [64, 64]}
+  policy_kwargs: {net_arch: [256, 256]}
 
 tether_env/F15Fault-v0:
   # The hard-over scenario and the privileged observation of ppo.yml's F-15 entry. Few random

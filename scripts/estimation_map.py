@@ -314,7 +314,8 @@ def main(argv=None):
         if args.noise_row not in entries:
             parser.error(f"no tuned process noise for {args.noise_row!r} in {args.noise_file}")
         process_std = entries[args.noise_row]["process_std"]
-        args.detection_threshold = entries[args.noise_row]["detection"]["threshold"]
+        detection = entries[args.noise_row].get("detection", {})
+        args.detection_threshold = detection.get("threshold", DETECTION_THRESHOLD)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     with tqdm(total=len(cells) * args.seeds, desc="cell x seed", file=sys.stderr) as bar:
         results = run_map(

@@ -159,3 +159,26 @@ def test_the_filters_take_the_process_noise_given(tmp_path):
     missing.write_text(json.dumps({"B": {"process_std": std.tolist()}}))
     with pytest.raises(SystemExit):
         load_script("estimation_map.py").main(["--noise-row", "A", "--noise-file", str(missing)])
+
+
+def test_the_script_judges_detection_with_the_noise_rows_threshold(tmp_path, capsys):
+    """A noise row tuned with a detection threshold lends it to the map; a row without one
+    gets the default."""
+    from controllers.f15.estimation import DEFAULT_PROCESS_STD
+    from controllers.f15.flights import DETECTION_THRESHOLD
+
+    noise = tmp_path / "noise.json"
+    std = DEFAULT_PROCESS_STD.tolist()
+    noise.write_text(
+        json.dumps(
+            {"A": {"process_std": std, "detection": {"threshold": 0.8}}, "B": {"process_std": std}}
+        )
+    )
+    for row, expected in (("A", 0.8), ("B", DETECTION_THRESHOLD)):
+        load_script("estimation_map.py").main(
+            ["--cells", "today/doublets/full/locked", "--seeds", "1", "--episode-time", "1",
+             "--onset", "0.5", "0.5", "--noise-row", row, "--noise-file", str(noise), "--json"]
+        )  # fmt: skip
+        out = capsys.readouterr()
+        assert json.loads(out.out)["detection_threshold"] == expected
+        assert f"below {expected:g})" in out.err

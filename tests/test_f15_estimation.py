@@ -439,6 +439,9 @@ def test_detection_delay_is_where_the_gain_estimate_crosses_the_threshold():
         assert summary["false_alarms"] == false_alarms
         assert summary["detection_threshold"] == threshold
         assert summary["t_detect_s"]["max"] == detection_delay(run, threshold)
+    for bad in (0.0, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="detection threshold"):
+            summarise_runs([run], bad)
 
 
 def test_detection_tuning_picks_the_fastest_threshold_free_of_false_alarms():

@@ -225,7 +225,10 @@ def fault_signature(record: FlightRecord) -> np.ndarray:
 
 def detection_delay(run: "FilterRun", threshold: float = DETECTION_THRESHOLD) -> float | None:
     """Seconds from the onset to the first estimate of the left stabilator's k below
-    ``threshold`` at or after it; None if it never falls below."""
+    ``threshold`` (in (0, 1): between a dead surface and a healthy one) at or after it; None
+    if it never falls below."""
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"the detection threshold must lie in (0, 1), got {threshold}")
     k_hat = run.estimates[:, N_FILTER_STATE]
     alarm = np.flatnonzero((run.t >= run.onset) & (k_hat < threshold))
     return float(run.t[alarm[0]] - run.onset) if alarm.size else None

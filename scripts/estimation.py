@@ -107,8 +107,8 @@ TUNED_FILTER = "srukf"
 """The filter whose innovations are fitted; every filter of a row runs with its Q. In A and B
 the filters' figures at that Q agree to the digits shown (the EKF would cost 7 times as much to
 tune for nothing); in A_jsbsim the SR-UKF with α = 1e-3 and the EKF are not fit for the
-SR-UKF's large velocity noise (false alarms, a divergence; see docs/filters.md) and would need
-their own tuning."""
+SR-UKF's large velocity noise (post-fault ANEES 2.4 against its 0.69; see docs/filters.md) and
+would need their own tuning."""
 
 
 def make_env(scenario: str, episode_time: float, onset=ESTIMATION_ONSET_S):

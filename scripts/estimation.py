@@ -372,15 +372,6 @@ def tune_detection(
     }
 
 
-def load_detection_threshold(scenario: str, path: Path = PROCESS_NOISE_FILE) -> float:
-    """The detection threshold ``--tune`` chose for a row (the default
-    :data:`~controllers.f15.flights.DETECTION_THRESHOLD` where the row's entry has none)."""
-    from controllers.f15.flights import DETECTION_THRESHOLD
-
-    entry = json.loads(path.read_text()).get(scenario, {}) if path.exists() else {}
-    return float(entry.get("detection", {}).get("threshold", DETECTION_THRESHOLD))
-
-
 def tune_quiet_scale(scenario: str, seeds, episode_time: float, process_std, maxfev: int) -> dict:
     """The quiet regime of a row (a JSON-ready entry): ``process_std`` times the common scale
     that brings the SR-UKF's ANEES of the 10 flight states to 1 over the pre-fault part of the
@@ -929,7 +920,8 @@ def main(argv=None):
         process_std = quiet_std = threshold = None
         if args.noise in ("switched", "tuned"):
             process_std = load_process_noise(name, args.noise_file)
-            threshold = load_detection_threshold(name, args.noise_file)
+            entry = json.loads(args.noise_file.read_text())[name]
+            threshold = entry.get("detection", {}).get("threshold")
         if args.noise == "switched":
             quiet_std = load_process_noise(name, args.noise_file, regime="quiet")
         result, record, runs = run_scenario(
@@ -944,7 +936,6 @@ def main(argv=None):
             threshold,
         )
         if process_std is not None:
-            entry = json.loads(args.noise_file.read_text())[name]
             label = f"tuned by maximum likelihood on seeds {entry['training_seeds']}"
             cap = entry.get("gain_walk_cap", {"factor": 1.0})
             if cap["factor"] < 1.0:

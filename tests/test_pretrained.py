@@ -212,29 +212,45 @@ def test_best_training_seed_beats_a_random_policy(run):
     assert agent_cost < random_cost
 
 
-#: Algorithms whose best shipped F-15 seed still loses the aircraft after the hard-over: SAC
-#: and TD3 at their former budgets (docs/agents.md). Strict, as above.
-LOSES_THE_AIRCRAFT = {"sac", "td3"}
+#: Algorithms whose best shipped F-15 seed still loses the aircraft after the hard-over, and
+#: those whose best seed keeps it but flies the hard-over above the LQR's cost, at their budgets
+#: (docs/agents.md). Strict, as above.
+LOSES_THE_AIRCRAFT = {"td3"}
+BEHIND_THE_LQR = {"sac", "td3"}
+
+
+def _hard_over_episodes(run):
+    """The run's agent on its first three evaluation episodes (the hard-over it was trained on)."""
+    from agents.training import load_agent
+
+    metadata = _metadata(run)
+    agent = load_agent(run)
+    agent_env = _env(metadata)
+    return [rollout(agent_env, agent, seed=s) for s in metadata["eval_seeds"][:3]]
 
 
 @pytest.mark.parametrize(
     "run", list(_best_state_runs(F15, LOSES_THE_AIRCRAFT, "loses the aircraft at its budget"))
 )
-def test_best_training_seed_flies_through_the_hard_over_and_beats_the_lqr(run):
-    """Each algorithm's best F-15 seed on its evaluation episodes (the hard-over it was trained
-    on): no loss of control, and a lower cost than the fault-unaware LQR of the nominal model
-    on the same episodes (the LQR deciding at every sample, the agent holding its actions)."""
-    from agents.training import load_agent
-    from controllers.f15 import LinearF15Model, PrivilegedObservation, TrimLQRPolicy
+def test_best_training_seed_keeps_control_through_the_hard_over(run):
     from tether_env.envs.episode_end import ended_in_loss
 
+    assert not any(ended_in_loss(episode.infos[-1]) for episode in _hard_over_episodes(run))
+
+
+@pytest.mark.parametrize(
+    "run", list(_best_state_runs(F15, BEHIND_THE_LQR, "above the LQR's cost at its budget"))
+)
+def test_best_training_seed_flies_the_hard_over_below_the_lqr(run):
+    """Against the fault-unaware LQR of the nominal model on the same episodes (the LQR deciding
+    at every sample, the agent holding its actions)."""
+    from controllers.f15 import LinearF15Model, PrivilegedObservation, TrimLQRPolicy
+
     metadata = _metadata(run)
-    seeds = metadata["eval_seeds"][:3]
-    agent = load_agent(run)
-    agent_env = _env(metadata)
-    episodes = [rollout(agent_env, agent, seed=s) for s in seeds]
-    assert not any(ended_in_loss(episode.infos[-1]) for episode in episodes)
+    episodes = _hard_over_episodes(run)
     env = PrivilegedObservation(make_env(F15, metadata["config"]["env_kwargs"]))
     lqr = TrimLQRPolicy(LinearF15Model(env.unwrapped.plant, env.unwrapped.trim))
-    lqr_cost = np.mean([-rollout(env, lqr, seed=s).episode_return for s in seeds])
+    lqr_cost = np.mean(
+        [-rollout(env, lqr, seed=s).episode_return for s in metadata["eval_seeds"][:3]]
+    )
     assert np.mean([-episode.episode_return for episode in episodes]) < lqr_cost

@@ -5,7 +5,10 @@
 # The variants are written relative to the shipped entries, except where a variant became the
 # entry: the rigid tether's PPO, SAC and TD3 variants and the F-15's PPO variants are relative
 # to agents/configs/search/ppo_gsde_recipe.yml, sac_gsde_recipe.yml and td3_40k_recipe.yml, the
-# configs shipped before (their pages are written with --base-config <that file>). The variants that list
+# configs shipped before (their pages are written with --base-config <that file>). The
+# F-15's SAC variants ran on the entry that sac_gsde_recipe.yml keeps; their page, written
+# before the shipped entry took the variant no_floor_norm_reward_gsde_-1_100k, names
+# agents/configs/sac.yml as it was then. The variants that list
 # `reward_floor: null` ran before the reward floor (agents.vec_env.RewardFloor) was added: it
 # came from the runs' training logs (PPO's value loss at 5e7 on training episodes costing 2e4);
 # the shipped runs' learning curves are the test of the floor. The others ran with it.

@@ -1,8 +1,9 @@
 # The SAC configs as shipped until the rigid tether's entry took SB3's independent Gaussian noise
 # and 150k decisions (search variants independent_noise_120k and _400k; agents/configs/sac.yml
-# is the shipped file): the base of the rigid tether's SAC search variants in
+# is the shipped file): the base of the rigid tether's and the F-15's SAC search variants in
 # agents/configs/search.yml, kept so that each variant's listed changes still mean what they
-# meant when it ran. The comments below are those of that time.
+# meant when it ran. Its F-15 entry is the one shipped until that entry took 600k decisions
+# and the search variant no_floor_norm_reward_gsde_-1_100k. The comments below are those of that time.
 #
 # SAC hyperparameters keyed by environment id (rl-zoo layout); see ppo.yml for the keys, the
 # decision rate (ActionRepeat), the discount and the episode end, which SAC shares.

@@ -3,7 +3,8 @@
 # is the shipped file): the base of the rigid tether's and the F-15's SAC search variants in
 # agents/configs/search.yml, kept so that each variant's listed changes still mean what they
 # meant when it ran. Its F-15 entry is the one shipped until that entry took 600k decisions
-# and the search variant no_floor_norm_reward_gsde_-1_100k. The comments below are those of that time.
+# and the search variant no_floor_norm_reward_gsde_-1_100k. The comments below are those of
+# that time.
 #
 # SAC hyperparameters keyed by environment id (rl-zoo layout); see ppo.yml for the keys, the
 # decision rate (ActionRepeat), the discount and the episode end, which SAC shares.

@@ -141,21 +141,18 @@ def make_model(scenario: str, env, process_std=None):
     )
 
 
-def load_process_noise(
-    scenario: str, path: Path = PROCESS_NOISE_FILE, regime: str = "alert"
-) -> np.ndarray:
-    """The tuned process-noise standard deviations (20,) of a row's ``regime`` ("alert" or
-    "quiet"), from ``--tune``'s file."""
-    entries = json.loads(path.read_text()) if path.exists() else {}
-    entry = entries.get(scenario, {})
-    if regime == "quiet":
-        entry = entry.get("quiet", {})
-    if "process_std" not in entry:
-        raise ValueError(
-            f"no tuned {regime} process noise for {scenario!r} in {path}; run "
-            f"scripts/estimation.py --tune --scenarios {scenario}, or use --noise default"
-        )
-    return np.array(entry["process_std"])
+def load_tuned_row(scenario: str, path: Path = PROCESS_NOISE_FILE, *, quiet: bool = False) -> dict:
+    """A row's entry of ``--tune``'s file: its alert process noise (``process_std``, 20
+    standard deviations), with ``quiet`` also its quiet regime's, and what else was tuned."""
+    entry = json.loads(path.read_text()).get(scenario, {}) if path.exists() else {}
+    regimes = {"alert": entry, "quiet": entry.get("quiet", {})} if quiet else {"alert": entry}
+    for regime, part in regimes.items():
+        if "process_std" not in part:
+            raise ValueError(
+                f"no tuned {regime} process noise for {scenario!r} in {path}; run "
+                f"scripts/estimation.py --tune --scenarios {scenario}, or use --noise default"
+            )
+    return entry
 
 
 def pre_fault_part(flight):
@@ -919,11 +916,11 @@ def main(argv=None):
         jsbsim_truth = SCENARIOS[name][1] == "jsbsim"
         process_std = quiet_std = threshold = None
         if args.noise in ("switched", "tuned"):
-            process_std = load_process_noise(name, args.noise_file)
-            entry = json.loads(args.noise_file.read_text())[name]
+            entry = load_tuned_row(name, args.noise_file, quiet=args.noise == "switched")
+            process_std = np.array(entry["process_std"])
             threshold = entry.get("detection", {}).get("threshold")
         if args.noise == "switched":
-            quiet_std = load_process_noise(name, args.noise_file, regime="quiet")
+            quiet_std = np.array(entry["quiet"]["process_std"])
         result, record, runs = run_scenario(
             name,
             seeds,

@@ -475,3 +475,18 @@ def test_detection_tuning_picks_the_fastest_threshold_free_of_false_alarms():
     fastest = min(tuned["candidates"], key=lambda c: c["delay_max_s"])
     assert tuned["threshold"] == fastest["threshold"]
     assert tuned["gain_walk_cap"] == fastest["gain_walk_cap"]
+
+
+def test_a_row_without_tuned_noise_is_named_in_the_error(tmp_path):
+    """The evaluation reads a row's tuned entry once; a row without the regime it asks for is
+    refused with a message that says how to tune it."""
+    script = load_script("estimation.py")
+    noise = tmp_path / "noise.json"
+    noise.write_text(json.dumps({"A": {"process_std": [1.0] * 20}}))
+    assert script.load_tuned_row("A", noise)["process_std"] == [1.0] * 20
+    with pytest.raises(ValueError, match="no tuned quiet process noise for 'A'"):
+        script.load_tuned_row("A", noise, quiet=True)
+    with pytest.raises(ValueError, match="no tuned alert process noise for 'B'.*--tune"):
+        script.load_tuned_row("B", noise)
+    with pytest.raises(ValueError, match="no tuned alert process noise"):
+        script.load_tuned_row("A", tmp_path / "missing.json")

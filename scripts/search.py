@@ -14,7 +14,12 @@ summary ``.md`` (final and best cost per variant, decisions, samples, wall time)
     python scripts/search.py --algo td3 --env tether_env/RigidTetherRetrieval-v0 --report-only
 
 A variant whose run already exists resumes (to the config's or --timesteps' decisions);
---report-only rewrites the pages from the runs as they stand, training nothing.
+--report-only rewrites the pages from the runs as they stand, training nothing. --variant trains
+only the variants named; the others' rows come from their runs or, where those are gone, from
+the existing CSV, so a search can grow one variant at a time:
+
+    python scripts/search.py --algo td3 --env tether_env/RigidTetherRetrieval-v0 \
+        --variant budget_120k
 """
 
 import argparse
@@ -42,6 +47,17 @@ def variant_configs(algo: str, env_id: str, search_file: Path, base_file: Path) 
 def _rows(run: Path, variant: str) -> list[dict]:
     with open(run / "evaluations.csv") as handle:
         return [{"variant": variant, **row} for row in csv.DictReader(handle)]
+
+
+def recorded_rows(csv_path: Path) -> dict[tuple[str, int], list[dict]]:
+    """The rows of an earlier search's CSV by (variant, seed); empty when there is none."""
+    if not csv_path.exists():
+        return {}
+    recorded: dict[tuple[str, int], list[dict]] = {}
+    with open(csv_path) as handle:
+        for row in csv.DictReader(handle):
+            recorded.setdefault((row["variant"], int(row["seed"])), []).append(row)
+    return recorded
 
 
 def summary_markdown(algo, env_id, rows, variants, seeds, base_config: str) -> str:
@@ -109,6 +125,11 @@ def main(argv=None):
     parser.add_argument(
         "--report-only", action="store_true", help="write the pages from the existing runs"
     )
+    parser.add_argument(
+        "--variant",
+        nargs="+",
+        help="train only these variants (default: all); the others are reported as they stand",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     _limit = pin_single_thread(torch_too=True)
@@ -118,7 +139,12 @@ def main(argv=None):
     variants_raw = yaml.safe_load(Path(args.search_file).read_text())[args.env][args.algo]
     base_config = Path(args.base_config or CONFIG_DIR / f"{args.algo}.yml")
     configs = variant_configs(args.algo, args.env, Path(args.search_file), base_config)
+    unknown = sorted(set(args.variant or ()) - set(configs))
+    if unknown:
+        parser.error(f"--variant: {unknown} not among the variants {sorted(configs)}")
     slug = f"{args.algo}_{args.env.replace('/', '_')}"
+    out = Path(args.out)
+    recorded = recorded_rows(out / f"{slug}.csv")
     jobs, keys = [], []
     for name, entry in configs.items():
         run_parent = Path(args.runs) / slug / name
@@ -139,16 +165,25 @@ def main(argv=None):
                 )
             )
             keys.append((name, seed))
-    if args.report_only:
-        missing = [
-            job.out_dir for job in jobs if not (Path(job.out_dir) / "evaluations.csv").exists()
-        ]
-        if missing:
-            raise SystemExit(f"--report-only: no evaluations.csv in {missing}")
-    else:
-        train_runs(jobs, backend="local", workers=args.workers, progress=not args.no_progress)
-    rows = {key: _rows(Path(job.out_dir), key[0]) for key, job in zip(keys, jobs, strict=True)}
-    out = Path(args.out)
+    to_train = {
+        key
+        for key in keys
+        if not args.report_only and (args.variant is None or key[0] in args.variant)
+    }
+    has_run = {
+        key
+        for key, job in zip(keys, jobs, strict=True)
+        if (Path(job.out_dir) / "evaluations.csv").exists()
+    }
+    missing = [key for key in keys if key not in to_train | has_run | set(recorded)]
+    if missing:
+        raise SystemExit(f"no evaluations for {missing}: neither a run nor a row of the CSV")
+    trained = [job for key, job in zip(keys, jobs, strict=True) if key in to_train]
+    train_runs(trained, backend="local", workers=args.workers, progress=not args.no_progress)
+    rows = {
+        key: _rows(Path(job.out_dir), key[0]) if key in to_train | has_run else recorded[key]
+        for key, job in zip(keys, jobs, strict=True)
+    }
     out.mkdir(parents=True, exist_ok=True)
     with open(out / f"{slug}.csv", "w", newline="") as handle:
         fields = ["variant", "seed", "timesteps", "samples", "wall_s", "mean_cost", "std_cost"]

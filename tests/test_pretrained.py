@@ -156,8 +156,8 @@ def _best_runs():
     return sorted(run for run, _ in best.values())
 
 
-#: Algorithms whose best shipped seed does not beat the baseline law yet: TD3 learns the
-#: retrieval (its best seed ~11 against the law's ~11) but flattens there (docs/agents.md).
+#: Algorithms whose best shipped seed does not beat the baseline law yet: TD3's best seed is
+#: just behind it (10.35 against 10.30 on the three seeds below; docs/agents.md).
 #: Strict: a retraining that beats the law fails here until the mark is removed.
 BEHIND_THE_BASELINE_LAW = {"td3"}
 

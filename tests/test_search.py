@@ -2,7 +2,9 @@
 
 import csv
 import json
+import shutil
 
+import pytest
 import yaml
 from script_loading import load_script
 
@@ -64,3 +66,37 @@ def test_the_search_trains_each_variant_and_scores_it_on_the_tuning_seeds(tmp_pa
     (tmp_path / "out" / f"{slug}.md").unlink()
     search.main([*arguments, "--report-only"])
     assert "| low_lr | 100 |" in (tmp_path / "out" / f"{slug}.md").read_text()
+    # --variant trains only the variants named; a variant whose run is gone keeps its CSV rows.
+    shutil.rmtree(tmp_path / "runs" / slug / "low_lr")
+    search.main([*arguments, "--variant", "base", "--timesteps", "192"])
+    with open(tmp_path / "out" / f"{slug}.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    decisions = {(row["variant"], int(row["timesteps"])) for row in rows}
+    resumed = {("base", 64), ("base", 128), ("base", 192)}
+    assert decisions == resumed | {("low_lr", 64), ("low_lr", 128)}
+    assert not (tmp_path / "runs" / slug / "low_lr" / "seed100").exists()
+    assert "| low_lr | 100 |" in (tmp_path / "out" / f"{slug}.md").read_text()
+
+
+def test_a_variant_not_in_the_search_file_is_named_in_the_error(tmp_path, capsys):
+    search = load_script("search.py")
+    variants = tmp_path / "search.yml"
+    variants.write_text(f"{RIGID}:\n  ppo:\n    base: {{}}\n")
+    with pytest.raises(SystemExit):
+        search.main(
+            ["--algo", "ppo", "--env", RIGID, "--search-file", str(variants),
+             "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out"),
+             "--variant", "bsae"]
+        )  # fmt: skip
+    assert "bsae" in capsys.readouterr().err
+
+
+def test_a_report_without_runs_or_recorded_rows_names_the_missing_variant(tmp_path):
+    search = load_script("search.py")
+    variants = tmp_path / "search.yml"
+    variants.write_text(f"{RIGID}:\n  ppo:\n    never_trained: {{}}\n")
+    with pytest.raises(SystemExit, match="never_trained"):
+        search.main(
+            ["--algo", "ppo", "--env", RIGID, "--search-file", str(variants),
+             "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out"), "--report-only"]
+        )  # fmt: skip

@@ -140,6 +140,15 @@ tether_env/RigidTetherRetrieval-v0:
     budget_120k_noise_0.05:
       n_timesteps: 120000
       action_noise_std: 0.05
+    # The shipped entry's learning curves still fell at 240k decisions: rl-zoo's update-to-data
+    # ratio of 1 (four gradient steps per vector step of four envs) and the wider network the
+    # SAC search preferred (SB3's SAC default), each at 120k decisions.
+    update_to_data_1_120k:
+      n_timesteps: 120000
+      gradient_steps: 4
+    net_256_256_120k:
+      n_timesteps: 120000
+      policy_kwargs: {net_arch: [256, 256]}
 tether_env/F15Fault-v0:
   ppo:
     without_floor_batch_256:

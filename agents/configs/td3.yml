@@ -9,17 +9,19 @@
 # - The search (agents/configs/search/td3_*.md, before the reward floor): no variant learned the
 #   retrieval in 40-60k decisions (noise 0.1 or 0.2, a 1,000-decision warm-up): 130-170.
 # - reward_floor -100 (-1,000 on the F-15) and the checkpoint selection: as in ppo.yml.
-# - batch 256 and buffer 300,000 (rl-zoo: 100 and 1e6); update-to-data ratio 1/4 and [64, 64]
-#   networks instead of rl-zoo's 1 and [400, 300], for the cost per gradient step measured on
-#   this machine (see sac.yml).
+# - batch 256 and buffer 300,000 (rl-zoo: 100 and 1e6); [64, 64] networks instead of rl-zoo's
+#   [400, 300], for the cost per gradient step measured on this machine (see sac.yml), and an
+#   update-to-data ratio of 1/4 (one gradient step per vector step of four envs) except on the
+#   rigid tether, which takes rl-zoo's 1.
 tether_env/RigidTetherRetrieval-v0:
-  # Search variant budget_120k: three times the decisions reached 10.2 on the tuning seeds at
-  # 60k decisions on seed 100 (21.5 at the end; the checkpoint selection keeps the best); a
-  # wider action noise (noise_0.3_120k) reached 14.6 at best; half the noise, 3-step returns or
-  # a falling learning rate did worse (34, 16.5, 15.4 at best). Twice that budget, 240k
-  # decisions (6-8 min per run): at 120k, three of the five shipped runs selected their
-  # last or second-to-last checkpoint on the tuning seeds, two of them at 32.
-  n_timesteps: 240000
+  # rl-zoo's update-to-data ratio of 1 (gradient_steps 4 with four envs), search variant
+  # update_to_data_1_120k: 12-14 on the tuning seeds of seed 100 from 60k decisions on, one
+  # relapse to 26, 12.0 at best, where the ratio of 1/4 (budget_120k) touched 10.2 at 60k but
+  # sat at 15-24 from 70k to 120k; [256, 256] networks (net_256_256_120k) reached 13.5 at the
+  # end. Shipped at 240k decisions with the ratio of 1/4, the five runs' curves still fell at
+  # the end (IQM 16.8 from the nominal start). 150k decisions, as SAC's entry: 12-14 min per
+  # run, three times the wall time per decision of the ratio of 1/4.
+  n_timesteps: 150000
   n_envs: 4
   policy: MlpPolicy
   scenario: perturbed
@@ -35,14 +37,14 @@ tether_env/RigidTetherRetrieval-v0:
   batch_size: 256
   gamma: 0.99
   train_freq: 1
-  gradient_steps: 1
+  gradient_steps: 4
   action_noise_std: 0.1
   policy_kwargs: {net_arch: [64, 64]}
 
 tether_env/FlexibleTetherRetrieval-v0:
-  # The rigid tether's entry (same task, starts and decision horizon) as it was before its
-  # budget doubled, without a search of its own; not retrained since (4.7-5.1 min per run).
-  n_timesteps: 120000
+  # The rigid tether's entry (same task, starts and decision horizon), without a search of
+  # its own.
+  n_timesteps: 150000
   n_envs: 4
   policy: MlpPolicy
   scenario: perturbed
@@ -58,7 +60,7 @@ tether_env/FlexibleTetherRetrieval-v0:
   batch_size: 256
   gamma: 0.99
   train_freq: 1
-  gradient_steps: 1
+  gradient_steps: 4
   action_noise_std: 0.1
   policy_kwargs: {net_arch: [64, 64]}
 

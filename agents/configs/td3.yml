@@ -12,7 +12,7 @@
 # - batch 256 and buffer 300,000 (rl-zoo: 100 and 1e6); [64, 64] networks instead of rl-zoo's
 #   [400, 300], for the cost per gradient step measured on this machine (see sac.yml), and an
 #   update-to-data ratio of 1/4 (one gradient step per vector step of four envs) except on the
-#   rigid tether, which takes rl-zoo's 1.
+#   tethers, which take rl-zoo's 1.
 tether_env/RigidTetherRetrieval-v0:
   # rl-zoo's update-to-data ratio of 1 (gradient_steps 4 with four envs), search variant
   # update_to_data_1_120k: 12-14 on the tuning seeds of seed 100 from 60k decisions on, one

@@ -170,18 +170,18 @@ def main(argv=None):
         for key in keys
         if not args.report_only and (args.variant is None or key[0] in args.variant)
     }
-    has_run = {
+    from_runs = to_train | {
         key
         for key, job in zip(keys, jobs, strict=True)
         if (Path(job.out_dir) / "evaluations.csv").exists()
     }
-    missing = [key for key in keys if key not in to_train | has_run | set(recorded)]
+    missing = [key for key in keys if key not in from_runs and key not in recorded]
     if missing:
         raise SystemExit(f"no evaluations for {missing}: neither a run nor a row of the CSV")
     trained = [job for key, job in zip(keys, jobs, strict=True) if key in to_train]
     train_runs(trained, backend="local", workers=args.workers, progress=not args.no_progress)
     rows = {
-        key: _rows(Path(job.out_dir), key[0]) if key in to_train | has_run else recorded[key]
+        key: _rows(Path(job.out_dir), key[0]) if key in from_runs else recorded[key]
         for key, job in zip(keys, jobs, strict=True)
     }
     out.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,7 @@ as the evidence of it.
 
 import json
 from collections import defaultdict
+from functools import cache
 from pathlib import Path
 
 import gymnasium as gym
@@ -219,8 +220,10 @@ LOSES_THE_AIRCRAFT = {"td3"}
 BEHIND_THE_LQR = {"sac", "td3"}
 
 
+@cache
 def _hard_over_episodes(run):
-    """The run's agent on its first three evaluation episodes (the hard-over it was trained on)."""
+    """The run's agent on its first three evaluation episodes (the hard-over it was trained on);
+    cached, as both F-15 tests of a run score the same deterministic episodes."""
     from agents.training import load_agent
 
     metadata = _metadata(run)

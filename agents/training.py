@@ -12,7 +12,8 @@ writes to one directory::
                        samples each holds, see agents.wrappers.ActionRepeat)
     metadata.json      algorithm, env, seed, timesteps, samples, wall time, command, git revision,
                        the environment-side wrappers (what the agent observes: see
-                       agents.wrappers)
+                       agents.wrappers); a resumed run lists the command, revision and
+                       final step count of each earlier session (``earlier_sessions``)
     tb/                TensorBoard logs
 
 Running the same command again resumes from the last checkpoint. A configuration with
@@ -394,6 +395,11 @@ def train(
         recorder.evaluate_and_checkpoint()
     remaining = metadata["target_timesteps"] - model.num_timesteps
     if remaining > 0:
+        if source == out:
+            # The checkpoints of this session record its own command; keep how the run got here.
+            metadata.setdefault("earlier_sessions", []).append(
+                {key: metadata.get(key) for key in ("command", "git_revision", "timesteps")}
+            )
         model.learn(
             remaining,
             callback=EvaluateAndCheckpoint(recorder, eval_freq),

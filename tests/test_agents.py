@@ -104,6 +104,8 @@ def test_training_resumes_and_the_loaded_policy_matches_the_model(tmp_path):
     train("ppo", RIGID, timesteps=2048, **kwargs)  # resumes from the checkpoint
     second = json.loads((run / "metadata.json").read_text())
     assert second["timesteps"] >= 2048 and second["wall_s"] > first["wall_s"]
+    earlier = {key: first[key] for key in ("command", "git_revision", "timesteps")}
+    assert second["earlier_sessions"] == [earlier]
     rows = (run / "evaluations.csv").read_text().splitlines()
     assert rows[0] == "timesteps,wall_s,mean_cost,std_cost,samples"
     steps = [int(r.split(",")[0]) for r in rows[1:]]

@@ -3,15 +3,16 @@
 # the algorithm's entry in agents/configs/<algo>.yml ({} would be that entry unchanged).
 #
 # The variants are written relative to the shipped entries, except where a variant became the
-# entry: the rigid tether's PPO, SAC and TD3 variants and the F-15's PPO variants are relative
-# to agents/configs/search/ppo_gsde_recipe.yml, sac_gsde_recipe.yml and td3_40k_recipe.yml, the
-# configs shipped before (their pages are written with --base-config <that file>). The
-# F-15's SAC variants ran on the entry that sac_gsde_recipe.yml keeps; their page, written
-# before the shipped entry took the variant no_floor_norm_reward_gsde_-1_100k, names
-# agents/configs/sac.yml as it was then. The variants that list
+# entry: the rigid tether's PPO, SAC and TD3 variants and the F-15's PPO and TD3 variants are
+# relative to agents/configs/search/ppo_gsde_recipe.yml, sac_gsde_recipe.yml and
+# td3_40k_recipe.yml, the configs shipped before (their pages are written with --base-config
+# <that file>). The F-15's SAC variants ran on the entry that sac_gsde_recipe.yml keeps; their
+# page, written before the shipped entry took the variant no_floor_norm_reward_gsde_-1_100k,
+# names agents/configs/sac.yml as it was then. The tethers' variants that list
 # `reward_floor: null` ran before the reward floor (agents.vec_env.RewardFloor) was added: it
 # came from the runs' training logs (PPO's value loss at 5e7 on training episodes costing 2e4);
-# the shipped runs' learning curves are the test of the floor. The others ran with it.
+# the shipped runs' learning curves are the test of the floor. The others ran with it; the
+# F-15's list `reward_floor: null` to remove it.
 tether_env/RigidTetherRetrieval-v0:
   ppo:
     without_floor:
@@ -205,3 +206,16 @@ tether_env/F15Fault-v0:
       reward_floor: null
       normalize: {norm_obs: true, norm_reward: true}
       action_noise_std: 0.2
+    # The same at the entry's action noise (0.05, about 1.5 deg of stabilator) and at twice it,
+    # for the 300k decisions that SAC and PPO took to leave the crash's cost. The second was
+    # stopped at 50k decisions, still at the crash's cost, to free the cores for the shipped
+    # runs once the first had left it.
+    no_floor_norm_reward_300k:
+      n_timesteps: 300000
+      reward_floor: null
+      normalize: {norm_obs: true, norm_reward: true}
+    no_floor_norm_reward_noise_0.1_300k:
+      n_timesteps: 300000
+      reward_floor: null
+      normalize: {norm_obs: true, norm_reward: true}
+      action_noise_std: 0.1

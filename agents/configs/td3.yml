@@ -8,7 +8,8 @@
 #   pybullet entries (HalfCheetah, Reacher, InvertedPendulumSwingup).
 # - The search (agents/configs/search/td3_*.md, before the reward floor): no variant learned the
 #   retrieval in 40-60k decisions (noise 0.1 or 0.2, a 1,000-decision warm-up): 130-170.
-# - reward_floor -100 (-1,000 on the F-15) and the checkpoint selection: as in ppo.yml.
+# - reward_floor -100 on the tethers (none on the F-15: its entry) and the checkpoint
+#   selection: as in ppo.yml.
 # - batch 256 and buffer 300,000 (rl-zoo: 100 and 1e6); [64, 64] networks instead of rl-zoo's
 #   [400, 300], for the cost per gradient step measured on this machine (see sac.yml), and an
 #   update-to-data ratio of 1/4 (one gradient step per vector step of four envs) except on the
@@ -19,9 +20,12 @@ tether_env/RigidTetherRetrieval-v0:
   # relapse to 26, 12.0 at best, where the ratio of 1/4 (budget_120k) touched 10.2 at 60k but
   # sat at 15-24 from 70k to 120k; [256, 256] networks (net_256_256_120k) reached 13.5 at the
   # end. Shipped at 240k decisions with the ratio of 1/4, the five runs' curves still fell at
-  # the end (IQM 16.8 from the nominal start). 150k decisions, as SAC's entry: 12-14 min per
-  # run, three times the wall time per decision of the ratio of 1/4.
-  n_timesteps: 150000
+  # the end (IQM 16.8 from the nominal start). At the ratio of 1 and 150k decisions (12-14 min
+  # per run, three times the wall time per decision of the ratio of 1/4) two of the five runs
+  # chose their last evaluations on the tuning seeds (IQM 12.1); resumed to 300k decisions
+  # (`--timesteps 300000`), four of them chose a later checkpoint, the tuning-seed cost down
+  # by 0.6-3.1.
+  n_timesteps: 300000
   n_envs: 4
   policy: MlpPolicy
   scenario: perturbed
@@ -43,7 +47,7 @@ tether_env/RigidTetherRetrieval-v0:
 
 tether_env/FlexibleTetherRetrieval-v0:
   # The rigid tether's entry (same task, starts and decision horizon), without a search of
-  # its own.
+  # its own, at the 150k decisions it had before (14.5-17 min per run on this plant).
   n_timesteps: 150000
   n_envs: 4
   policy: MlpPolicy
@@ -67,10 +71,13 @@ tether_env/FlexibleTetherRetrieval-v0:
 tether_env/F15Fault-v0:
   # The hard-over scenario and the privileged observation of ppo.yml's F-15 entry; few random
   # warm-up decisions and small action noise (about 1.5 deg of stabilator).
-  # Not retrained with PPO's F-15 lesson: the search variant without the floor, the returns
-  # normalised and action noise 0.2 stayed above the crash's cost through 100k decisions on
-  # seed 100 (agents/configs/search/td3_*F15*.md).
-  n_timesteps: 10000
+  # PPO's F-15 lesson (no reward floor, the returns normalised: sac.yml's F-15 entry) at this
+  # small noise: search variant no_floor_norm_reward_300k on seed 100
+  # (agents/configs/search/td3_*F15*.md) scored above the crash's cost (~5e4 on the tuning
+  # seeds) at most evaluations up to 290k decisions and 1.7e4 at 300k, where it stopped; with
+  # action noise 0.2 it never left the crash's cost in 100k. SAC's search run took 440k decisions to settle at
+  # 3e3-1e4; hence SAC's 600k decisions.
+  n_timesteps: 600000
   n_envs: 4
   policy: MlpPolicy
   scenario: hard_over
@@ -81,8 +88,7 @@ tether_env/F15Fault-v0:
     - agents.wrappers.ActionRepeat: {repeat: 5}
     - agents.wrappers.TimeFeature
     - agents.wrappers.CenteredAction: {center: trim}
-  normalize: {norm_obs: true, norm_reward: false}
-  reward_floor: -1000.0
+  normalize: {norm_obs: true, norm_reward: true}
   learning_rate: 0.001
   buffer_size: 300000
   learning_starts: 2000

@@ -1,7 +1,9 @@
 # The TD3 configs as shipped until the rigid tether's entry took 120k decisions (search variant
-# budget_120k; agents/configs/td3.yml is the shipped file): the base of the rigid tether's TD3
-# search variants in agents/configs/search.yml, kept so that each variant's listed changes
-# still mean what they meant when it ran. The comments below are those of that time.
+# budget_120k; agents/configs/td3.yml is the shipped file): the base of the rigid tether's and
+# the F-15's TD3 search variants in agents/configs/search.yml (its F-15 entry was shipped until
+# the F-15's took the search variant no_floor_norm_reward_300k), kept so that each variant's
+# listed changes still mean what they meant when it ran. The comments below are those of that
+# time.
 #
 # TD3 hyperparameters keyed by environment id (rl-zoo layout); see ppo.yml for the keys, the
 # decision rate (ActionRepeat), the discount and the episode end, which TD3 shares.

@@ -13,13 +13,17 @@ writes to one directory::
     metadata.json      algorithm, env, seed, timesteps, samples, wall time, command, git revision,
                        the environment-side wrappers (what the agent observes: see
                        agents.wrappers); a resumed run lists the command, revision and
-                       final step count of each earlier session (``earlier_sessions``)
+                       final step count of each earlier session (``earlier_sessions``; an
+                       off-policy run also whether the session's replay buffer was kept)
     tb/                TensorBoard logs
 
 Running the same command again resumes from the last checkpoint. A configuration with
 ``init_from: <run directory>`` (``{seed}`` is replaced by the training seed; relative to the
-project root) starts from that run's model and normalisation and continues its step count and
-wall time, so the training cost reported includes the run it started from.
+project root) starts from that run's selected model, its normalisation and (off-policy, if the
+run kept it) the replay buffer of its last checkpoint, and continues its step count and wall
+time, so the training cost reported includes the run it started from. Without the source's
+buffer (or, resuming, its own), an off-policy run collects ``learning_starts`` new transitions
+before its first update.
 
 :func:`agents.policy.load_agent` returns an :class:`~agents.policy.AgentPolicy`, an SB3-style
 ``predict`` on the raw environment's observations (it applies the time feature and the frozen
@@ -29,6 +33,7 @@ torch and stable-baselines3 are imported inside the functions: they take 3-4 s t
 """
 
 import importlib
+import inspect
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -232,8 +237,8 @@ def linear_schedules(hyperparameters: dict) -> dict:
 
 
 def _model(config: AgentConfig, venv, seed: int, out: Path, source: Path | None):
-    """A new SB3 model on ``venv``, or the one of ``source`` (with its replay buffer when
-    resuming)."""
+    """A new SB3 model on ``venv``, or the one of ``source`` (with its replay buffer, if it
+    kept one)."""
     from stable_baselines3 import PPO, SAC, TD3
     from stable_baselines3.common.noise import NormalActionNoise
 
@@ -254,8 +259,17 @@ def _model(config: AgentConfig, venv, seed: int, out: Path, source: Path | None)
         model = algorithm.load(
             source / "model.zip", env=venv, device="cpu", custom_objects=custom_objects
         )
-        if source == out and (out / "replay_buffer.pkl").exists():
-            model.load_replay_buffer(out / "replay_buffer.pkl")
+        # A run started from another takes over its replay buffer too (that of the source's
+        # last checkpoint): off-policy updates from a near-empty buffer would undo the source's
+        # policy before the new experience could steer it.
+        if (source / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(source / "replay_buffer.pkl")
+        elif hasattr(model, "learning_starts"):
+            # Without it, the run collects ``learning_starts`` transitions before its first
+            # update, as a new run does.
+            default = inspect.signature(algorithm).parameters["learning_starts"].default
+            warmup = config.hyperparameters.get("learning_starts", default)
+            model.learning_starts = model.num_timesteps + warmup
         return model
     hyper = linear_schedules(config.hyperparameters)
     noise_std = hyper.pop("action_noise_std", None)
@@ -308,6 +322,7 @@ def _metadata(config: AgentConfig, out: Path, seed: int, eval_seeds, source) -> 
             ),
             "samples": started_from.get("samples", 0),
             "wall_s": started_from["wall_s"],
+            "replay_buffer": (source / "replay_buffer.pkl").exists(),
         }
     return metadata
 
@@ -397,9 +412,10 @@ def train(
     if remaining > 0:
         if source == out:
             # The checkpoints of this session record its own command; keep how the run got here.
-            metadata.setdefault("earlier_sessions", []).append(
-                {key: metadata.get(key) for key in ("command", "git_revision", "timesteps")}
-            )
+            session = {key: metadata.get(key) for key in ("command", "git_revision", "timesteps")}
+            if hasattr(model, "replay_buffer"):
+                session["replay_buffer_kept"] = (out / "replay_buffer.pkl").exists()
+            metadata.setdefault("earlier_sessions", []).append(session)
         model.learn(
             remaining,
             callback=EvaluateAndCheckpoint(recorder, eval_freq),

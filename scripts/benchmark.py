@@ -47,31 +47,33 @@ def _policy_specs(env_id, kinds, agents_root, bench):
 
 
 def _reference_costs_on_training_seeds(rl_specs, policies, bench, **backend_options):
-    """Mean cost of the receding-horizon controller and of the baseline law per environment on
-    the episodes the RL runs were evaluated on while training (their metadata's ``eval_seeds``
-    on their training ``env_kwargs``: the tether's perturbed starts, the F-15's training
-    fault), so that the learning curves and the horizontal lines compare the same episodes."""
-    seeds = defaultdict(set)
-    training_kwargs = {}
+    """Mean cost of the receding-horizon controller and of the baseline law on the episodes
+    each algorithm's runs were evaluated on while training (their metadata's ``eval_seeds`` on
+    their training ``env_kwargs``: the tether's perturbed starts, the F-15's training faults),
+    keyed by (env id, algorithm), so that the learning curves and the horizontal lines compare
+    the same episodes."""
+    episodes = defaultdict(set)  # (env id, training kwargs as JSON) -> evaluation seeds
+    trained_on = {}  # (env id, algorithm) -> training kwargs as JSON
     for spec in rl_specs:
         metadata = json.loads((Path(spec.path) / "metadata.json").read_text())
-        seeds[metadata["env_id"]].update(metadata["eval_seeds"])
         # Each kind picks its own observation (the state, or the measurements behind the
-        # filter): only the training episode's start and fault are kept.
+        # filter): only the training episode's start and faults are kept.
         kwargs = {k: v for k, v in metadata["config"]["env_kwargs"].items() if k != "observation"}
-        training_kwargs.setdefault(metadata["env_id"], kwargs)
+        key = (metadata["env_id"], json.dumps(kwargs, sort_keys=True))
+        episodes[key].update(metadata["eval_seeds"])
+        trained_on[metadata["env_id"], spec.algo] = key
     costs = defaultdict(dict)
-    for env, env_seeds in seeds.items():
-        scenario = bench.Scenario("training", training_kwargs[env])
+    for env, kwargs in episodes:
+        scenario = bench.Scenario("training", json.loads(kwargs))
         for kind in ("rhc", "baseline"):
             specs = [spec for spec in policies.get(env, []) if spec.kind == kind]
             if specs:
                 tasks = bench.episode_tasks(
-                    [env], [scenario], {env: specs[:1]}, sorted(env_seeds), oracle=False
+                    [env], [scenario], {env: specs[:1]}, sorted(episodes[env, kwargs]), oracle=False
                 )
                 results = bench.run_tasks(tasks, progress=False, **backend_options)
-                costs[env][kind] = sum(r["record"]["cost"] for r in results) / len(results)
-    return dict(costs)
+                costs[env, kwargs][kind] = sum(r["record"]["cost"] for r in results) / len(results)
+    return {pair: costs[key] for pair, key in trained_on.items()}
 
 
 def main(argv=None):

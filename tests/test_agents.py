@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -302,6 +303,64 @@ def test_a_run_started_from_another_continues_its_agent_steps_and_wall_time(tmp_
     assert PPO.load(run / "model.zip").lr_schedule(0.5) == pytest.approx(1e-4)
     with pytest.raises(FileNotFoundError, match="init_from"):
         train("ppo", RIGID, seed=2, out_dir=tmp_path / "x", config_path=estimate_config, **kwargs)
+
+
+#: A tiny SAC entry whose first update waits for 16 transitions.
+_TINY_SAC = (
+    "  n_envs: 1\n  env_kwargs: {episode_time: 0.2}\n  learning_starts: 16\n"
+    "  batch_size: 16\n  buffer_size: 1000\n  policy_kwargs: {net_arch: [8]}\n"
+)
+_TINY_RUN = dict(eval_freq=10**6, eval_seeds=EVAL_SEEDS[:1], progress_bar=False)
+
+
+def _tiny_sac_run(tmp_path, name: str, entry: str, config="first.yml", **kwargs) -> Path:
+    config_path = tmp_path / config
+    config_path.write_text(f"{RIGID}:\n{entry}{_TINY_SAC}")
+    return train(
+        "sac",
+        RIGID,
+        seed=1,
+        out_dir=tmp_path / name,
+        config_path=config_path,
+        **_TINY_RUN,
+        **kwargs,
+    )
+
+
+def _continuing(tmp_path, decisions: int) -> str:
+    """The entry of a run started from ``tmp_path/seed1`` for ``decisions`` more decisions."""
+    return f"  n_timesteps: {decisions}\n  init_from: {tmp_path / 'seed'}{{seed}}\n"
+
+
+def test_an_off_policy_run_started_from_another_takes_over_its_replay_buffer(tmp_path):
+    import pickle
+
+    source = _tiny_sac_run(tmp_path, "seed1", "  n_timesteps: 48\n")
+    run = _tiny_sac_run(tmp_path, "next", _continuing(tmp_path, 0), config="then.yml")
+    buffers = [pickle.loads((r / "replay_buffer.pkl").read_bytes()) for r in (source, run)]
+    assert buffers[0].pos == buffers[1].pos == 48
+    np.testing.assert_array_equal(buffers[0].observations, buffers[1].observations)
+    assert json.loads((run / "metadata.json").read_text())["init_from"]["replay_buffer"]
+
+
+@pytest.mark.parametrize("how", ["init_from", "resume"])
+def test_an_off_policy_run_without_a_replay_buffer_waits_for_learning_starts(tmp_path, how):
+    from stable_baselines3 import SAC
+
+    source = _tiny_sac_run(tmp_path, "seed1", "  n_timesteps: 48\n")
+    for buffer in source.rglob("replay_buffer.pkl"):
+        buffer.unlink()
+    updates = SAC.load(source / "last" / "model.zip", device="cpu")._n_updates
+    if how == "resume":
+        run = _tiny_sac_run(tmp_path, "seed1", "  n_timesteps: 48\n", timesteps=72)
+        (session,) = json.loads((run / "metadata.json").read_text())["earlier_sessions"]
+        assert session["replay_buffer_kept"] is False
+    else:
+        run = _tiny_sac_run(tmp_path, "next", _continuing(tmp_path, 24), config="then.yml")
+        assert not json.loads((run / "metadata.json").read_text())["init_from"]["replay_buffer"]
+    # 24 new transitions, the first 16 collected before any update: 8 updates, not 24
+    # (``last/`` holds the final checkpoint; model.zip the selected one).
+    assert SAC.load(run / "last" / "model.zip", device="cpu")._n_updates == updates + 8
 
 
 def test_lin_strings_become_schedules_falling_linearly_to_zero():

@@ -101,6 +101,36 @@ def test_default_fault_time_is_drawn_in_10_to_20_s(env):
     assert min(onsets) >= 10 and max(onsets) <= 20 and np.std(onsets) > 1
 
 
+def test_fault_choices_draw_each_episodes_faults_from_the_seed():
+    locked = [{"kind": "locked", "target": "stabilator_left", "onset": 1.0}]
+    hard_over = [{"kind": "hard_over", "target": "stabilator_left", "onset": 2.0, "value": 0.05}]
+    env = F15FaultEnv(fault_choices=[locked, hard_over])
+
+    def drawn(seed):
+        (fault,) = env.reset(seed=seed)[1]["fault"]["faults"]
+        return fault["kind"], fault["onset"]
+
+    kinds = [drawn(seed) for seed in range(40)]
+    assert set(kinds) == {("locked", 1.0), ("hard_over", 2.0)}  # each choice as given
+    assert 10 <= sum(kind == "locked" for kind, _ in kinds) <= 30  # binomial(40, 1/2): p > 0.998
+    assert [drawn(seed) for seed in range(40)] == kinds
+    # A reset option still names the episode's faults.
+    (fault,) = env.reset(seed=0, options={"faults": hard_over})[1]["fault"]["faults"]
+    assert fault["kind"] == "hard_over"
+
+
+def test_fault_choices_are_checked_and_exclusive_with_faults():
+    locked = [{"kind": "locked", "target": "stabilator_left", "onset": 1.0}]
+    with pytest.raises(ValueError, match="not both"):
+        F15FaultEnv(faults=locked, fault_choices=[locked])
+    with pytest.raises(ValueError, match="empty"):
+        F15FaultEnv(fault_choices=[])
+    with pytest.raises(TypeError, match="sequence of fault lists"):
+        F15FaultEnv(fault_choices=locked[0])
+    with pytest.raises(ValueError, match="unknown actuator 'canard'"):  # every choice checked
+        F15FaultEnv(fault_choices=[locked, [{**locked[0], "target": "canard"}]])
+
+
 def test_sensor_noise_switch_leaves_fault_time_and_other_sensors_unchanged():
     quiet = tuple(
         Sensor(s.name, s.size, 0.0 if s.name == "airspeed" else s.noise_std) for s in FULL_SUITE

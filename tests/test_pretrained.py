@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import agents.benchmark as bench
 from agents.benchmark import PRETRAINED_DIR
 from agents.policy import action_repeats, recorded_evaluation
 from agents.training import ALGORITHMS, make_env
@@ -34,8 +35,13 @@ def _metadata(run: Path) -> dict:
     return json.loads((run / "metadata.json").read_text())
 
 
+#: Runs shipped outside ``<algo>/``: trained on estimates, and the F-15's first training stage.
+VARIANTS = ("filter", "hard_over")
+
+
 def _variant(run: Path) -> str:
-    return "filter" if run.relative_to(PRETRAINED_DIR).parts[0] == "filter" else "state"
+    first = run.relative_to(PRETRAINED_DIR).parts[0]
+    return first if first in VARIANTS else "state"
 
 
 class RandomPolicy:
@@ -213,32 +219,58 @@ def test_best_training_seed_beats_a_random_policy(run):
     assert agent_cost < random_cost
 
 
-#: Algorithms whose best shipped F-15 seed still loses the aircraft after the hard-over, and
-#: those whose best seed keeps it but flies the hard-over above the LQR's cost, at their budgets
-#: (docs/agents.md). Strict, as above.
-LOSES_THE_AIRCRAFT = {"td3"}
+#: Algorithms whose best shipped F-15 seed still loses the aircraft in a fault's episodes (by
+#: scenario; TD3's lowest-cost seed leaves the envelope before any fault, the crash cheaper than
+#: its flying on), and those whose best seed keeps it but flies the hard-over above the LQR's
+#: cost, at their budgets (docs/agents.md). Strict, as above.
+LOSES_THE_AIRCRAFT = {"hard_over": {"td3"}, "locked": {"td3"}, "loss_of_effectiveness": {"td3"}}
 BEHIND_THE_LQR = {"sac", "td3"}
 
 
 @cache
-def _hard_over_episodes(run):
-    """The run's agent on its first three evaluation episodes (the hard-over it was trained on);
-    cached, as both F-15 tests of a run score the same deterministic episodes."""
+def _fault_episodes(run, fault):
+    """The run's agent on its first three evaluation seeds after ``fault`` (a benchmark
+    scenario); cached, as both tests of a run's hard-over score the same deterministic episodes."""
     from agents.training import load_agent
 
+    return [rollout(_fault_env(run, fault), load_agent(run), seed=s) for s in _eval_seeds(run)]
+
+
+def _eval_seeds(run):
+    return _metadata(run)["eval_seeds"][:3]
+
+
+def _fault_env(run, fault, wrappers=None):
+    """The run's environment (its environment-side wrappers, or ``wrappers``) with the faults of
+    the benchmark scenario ``fault`` instead of those it was trained on."""
     metadata = _metadata(run)
-    agent = load_agent(run)
-    agent_env = _env(metadata)
-    return [rollout(agent_env, agent, seed=s) for s in metadata["eval_seeds"][:3]]
+    kwargs = {
+        key: value
+        for key, value in metadata["config"]["env_kwargs"].items()
+        if key not in ("faults", "fault_choices")
+    }
+    kwargs |= bench.scenarios(F15)[fault].env_kwargs
+    wrappers = metadata["environment_wrappers"] if wrappers is None else wrappers
+    return make_env(F15, kwargs, wrappers)
+
+
+def _best_f15_runs(short_of_it: dict, reason: str):
+    """(run, fault) for the best state-trained F-15 seed of each algorithm and each benchmark
+    fault, marked as strict expected failures for the algorithms in ``short_of_it[fault]``."""
+    for fault in bench.scenarios(F15):
+        for param in _best_state_runs(F15, short_of_it.get(fault, set()), reason):
+            (run,) = param.values
+            yield pytest.param(run, fault, marks=param.marks, id=f"{param.id}-{fault}")
 
 
 @pytest.mark.parametrize(
-    "run", list(_best_state_runs(F15, LOSES_THE_AIRCRAFT, "loses the aircraft at its budget"))
+    ("run", "fault"),
+    list(_best_f15_runs(LOSES_THE_AIRCRAFT, "loses the aircraft at its budget")),
 )
-def test_best_training_seed_keeps_control_through_the_hard_over(run):
+def test_best_training_seed_keeps_control_through_each_fault(run, fault):
     from tether_env.envs.episode_end import ended_in_loss
 
-    assert not any(ended_in_loss(episode.infos[-1]) for episode in _hard_over_episodes(run))
+    assert not any(ended_in_loss(episode.infos[-1]) for episode in _fault_episodes(run, fault))
 
 
 @pytest.mark.parametrize(
@@ -249,11 +281,8 @@ def test_best_training_seed_flies_the_hard_over_below_the_lqr(run):
     at every sample, the agent holding its actions)."""
     from controllers.f15 import LinearF15Model, PrivilegedObservation, TrimLQRPolicy
 
-    metadata = _metadata(run)
-    episodes = _hard_over_episodes(run)
-    env = PrivilegedObservation(make_env(F15, metadata["config"]["env_kwargs"]))
+    env = PrivilegedObservation(_fault_env(run, "hard_over", wrappers=[]))
     lqr = TrimLQRPolicy(LinearF15Model(env.unwrapped.plant, env.unwrapped.trim))
-    lqr_cost = np.mean(
-        [-rollout(env, lqr, seed=s).episode_return for s in metadata["eval_seeds"][:3]]
-    )
+    lqr_cost = np.mean([-rollout(env, lqr, seed=s).episode_return for s in _eval_seeds(run)])
+    episodes = _fault_episodes(run, "hard_over")
     assert np.mean([-episode.episode_return for episode in episodes]) < lqr_cost

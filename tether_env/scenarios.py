@@ -14,7 +14,10 @@ F-15 (``tether_env/F15Fault-v0``), full sensors, :data:`F15_EPISODE_TIME_S` s, t
 drawn uniformly in :data:`F15_ONSET_S` s:
 
 - ``locked``: the left stabilator freezes where it is;
-- ``hard_over``: the left stabilator runs to +5°.
+- ``hard_over``: the left stabilator runs to +5°;
+- ``loss_of_effectiveness``: the left stabilator keeps 5 % of its effectiveness;
+- ``any_fault``: one of these three per episode, drawn uniformly (a training distribution: the
+  benchmark scores each fault on its own).
 
 F-15 estimation scenarios (``scripts/estimation.py``, 20 s flights with the onset in
 :data:`ESTIMATION_ONSET_S`, so that every flight has 10 s or more after the fault):
@@ -104,6 +107,13 @@ def f15_scenario(
     )
 
 
+def _any_f15_fault() -> Scenario:
+    """One of :data:`F15_FAULTS` per episode, each as in its own scenario."""
+    each = [f15_scenario(fault).env_kwargs for fault in F15_FAULTS]
+    shared = {key: value for key, value in each[0].items() if key != "faults"}
+    return Scenario("any_fault", {**shared, "fault_choices": [kw["faults"] for kw in each]})
+
+
 def _tether() -> dict[str, Scenario]:
     return {
         "nominal": Scenario("nominal", {}, deterministic=True),
@@ -113,6 +123,7 @@ def _tether() -> dict[str, Scenario]:
 
 def _f15() -> dict[str, Scenario]:
     named = {fault: f15_scenario(fault) for fault in F15_FAULTS}
+    named["any_fault"] = _any_f15_fault()
     for name, (fault, sensors) in ESTIMATION_SCENARIOS.items():
         named[name] = f15_scenario(fault, ESTIMATION_TIME_S, ESTIMATION_ONSET_S, sensors, name)
     return named

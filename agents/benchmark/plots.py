@@ -122,12 +122,14 @@ REFERENCE_LINES = {"rhc": ("receding horizon", "k", "--"), "baseline": ("baselin
 
 
 def plot_learning_curves(
-    specs: Sequence[PolicySpec], reference_costs: dict[str, dict[str, float]], path: str | Path
+    specs: Sequence[PolicySpec],
+    reference_costs: dict[tuple[str, str], dict[str, float]],
+    path: str | Path,
 ) -> bool:
     """Evaluation cost against environment samples of every RL run (its ``evaluations.csv``):
     one panel per environment (rows) and algorithm (columns), the receding-horizon controller's
     and the baseline law's cost on the same evaluation episodes
-    (``reference_costs[env_id][kind]``, kinds ``"rhc"`` and ``"baseline"``) as horizontal
+    (``reference_costs[env_id, algo][kind]``, kinds ``"rhc"`` and ``"baseline"``) as horizontal
     lines, each run's training wall time in its legend, a dot on the checkpoint a run ships
     (selected on the tuning seeds). False if no run has a curve."""
     plt = _pyplot()
@@ -165,7 +167,7 @@ def plot_learning_curves(
                 )
                 if mark is not None:  # the shipped checkpoint, chosen on the tuning seeds
                     ax.plot(*mark, "o", color=line.get_color(), ms=4)
-            for kind, value in reference_costs.get(env_id, {}).items():
+            for kind, value in reference_costs.get((env_id, algo), {}).items():
                 if math.isfinite(value):
                     label, color, style = REFERENCE_LINES[kind]
                     ax.axhline(value, color=color, ls=style, label=f"{label} {value:.3g}")

@@ -74,22 +74,20 @@ tether_env/FlexibleTetherRetrieval-v0:
   policy_kwargs: {net_arch: [256, 256]}
 
 tether_env/F15Fault-v0:
-  # The hard-over scenario and the privileged observation of ppo.yml's F-15 entry. Few random
-  # warm-up decisions (uniformly random surfaces lose the aircraft within seconds).
-  # PPO's F-15 lesson (search variant no_floor_norm_reward_gsde_-1_100k, seed 100,
-  # agents/configs/search/sac_*F15*.md):
-  # - no reward floor (it makes a loss of control cheaper than flying on badly);
-  # - the returns normalised (VecNormalize's norm_reward: they reach -4e5 per episode);
-  # - gSDE from log std -1 (about 7 deg of stabilator, PPO's; the former entry's was -3).
-  # On seed 100 that variant scored 2e4-9e4 on the tuning seeds from 100k to 410k decisions (a
-  # crash costs ~5e4), 3e3-1e4 from 440k on; its training episodes flew all 300 decisions from
-  # 430k; its best checkpoint (620k decisions, 45 min) flies the hard-over on all 10 tuning
-  # seeds at 2.9e3 (LQR: ~600). Hence 600k decisions. The shipped seeds 0-4 (five at once on
-  # two cores, ~47 core-minutes each) chose checkpoints at 560k-600k, their curves still falling.
-  n_timesteps: 600000
+  # Two stages. The first (hard_over/sac.yml: the hard-over alone, 600k decisions) flew the
+  # hard-over in every benchmark episode but lost the aircraft after the lock and the loss of
+  # effectiveness, faults it never saw, in 12 of 15. The second, this entry: every benchmark
+  # fault, one drawn per episode (scenario any_fault), for 200k more decisions from each seed's
+  # hard-over agent (init_from: its selected checkpoint, its normalisation, the replay buffer
+  # of its last checkpoint), with the first stage's hyperparameters. The training cost reported
+  # includes the first stage. Measured: the five keep control in all 225 benchmark episodes of
+  # the three faults, at 12 times the LQR's cost after the hard-over; their curves are flat
+  # over the 200k decisions.
+  n_timesteps: 200000
+  init_from: agents/pretrained/hard_over/sac/tether_env_F15Fault-v0/seed{seed}
   n_envs: 4
   policy: MlpPolicy
-  scenario: hard_over
+  scenario: any_fault
   env_kwargs:
     observation: state
   wrappers:

@@ -69,18 +69,18 @@ tether_env/FlexibleTetherRetrieval-v0:
   policy_kwargs: {net_arch: [64, 64]}
 
 tether_env/F15Fault-v0:
-  # The hard-over scenario and the privileged observation of ppo.yml's F-15 entry; few random
-  # warm-up decisions and small action noise (about 1.5 deg of stabilator).
-  # PPO's F-15 lesson (no reward floor, the returns normalised: sac.yml's F-15 entry) at this
-  # small noise: search variant no_floor_norm_reward_300k on seed 100
-  # (agents/configs/search/td3_*F15*.md) scored above the crash's cost (~5e4 on the tuning
-  # seeds) at most evaluations up to 290k decisions and 1.7e4 at 300k, where it stopped; with
-  # action noise 0.2 it never left the crash's cost in 100k. SAC's search run took 440k decisions to settle at
-  # 3e3-1e4; hence SAC's 600k decisions.
-  n_timesteps: 600000
+  # Two stages, as sac.yml's F-15 entry: the hard-over alone (hard_over/td3.yml, 600k
+  # decisions), then every benchmark fault, one drawn per episode (scenario any_fault), for
+  # 200k more decisions from each seed's hard-over agent (init_from: its selected checkpoint,
+  # its normalisation, the replay buffer of its last checkpoint), with the first stage's
+  # hyperparameters. The training cost reported includes the first stage. Measured: the five
+  # lose the aircraft in 40-53 % of each fault's benchmark episodes; seeds 2 and 4 leave the
+  # envelope within 2.3 s of every start, a crash cheaper than their flying on (docs/agents.md).
+  n_timesteps: 200000
+  init_from: agents/pretrained/hard_over/td3/tether_env_F15Fault-v0/seed{seed}
   n_envs: 4
   policy: MlpPolicy
-  scenario: hard_over
+  scenario: any_fault
   env_kwargs:
     observation: state
   wrappers:

@@ -275,8 +275,9 @@ class F15FaultEnv(gym.Env):
     pitch, altitude, airspeed, sideslip, p, q, r (scales 10°, 5°, 100 ft, 50 ft/s, 5°, 30°/s,
     10°/s, 10°/s; weights 1, 1, 1, 0.25, 0.5, 0.1, 0.1, 0.1) and a_trim the trim action. A loss of
     control costs ``crash_penalty`` once plus the cost of its step for every step left in the
-    episode (as if the aircraft stayed where it was lost), so no policy gains by ending the
-    episode early.
+    episode (as if the aircraft stayed where it was lost). A policy gains by ending the episode
+    only if it would fly on at a higher cost than that step's: angle of attack is not in the
+    cost, so leaving the envelope through it can be cheap for a policy that flies badly.
 
     ## Starting State
 
@@ -296,7 +297,9 @@ class F15FaultEnv(gym.Env):
 
     ``altitude_ft`` (20,000), ``airspeed_fps`` (780), ``faults`` (list of
     :class:`tether_env.faults.Fault` or dicts; default the locked left stabilator; also
-    ``reset(options={"faults": [...]})``), ``observation`` ("measurement" | "state"), ``sensors``
+    ``reset(options={"faults": [...]})``), ``fault_choices`` (instead of ``faults``: several
+    such lists, each episode's drawn uniformly from ``np_random`` at reset, e.g. to train one
+    policy for every fault), ``observation`` ("measurement" | "state"), ``sensors``
     ("full" | "degraded"), ``pitch_command`` / ``roll_command`` (sequences of (time s, deg)
     breakpoints, piecewise constant; default the trim pitch and wings level), ``episode_time``,
     ``perturb``, ``crash_penalty`` (100), ``render_mode`` ("rgb_array" | "human").
@@ -333,7 +336,8 @@ class F15FaultEnv(gym.Env):
       ``info["time"]``, ``info["termination_reason"]`` and ``info["step_cost"]`` (were
       ``info["t"]`` and ``info["termination"]``, ``""`` while running) name what both plant
       families share; ``info["fault_parameters"]`` added; the end at ``episode_time`` is a
-      termination (``"episode_end"``; it was a truncation), as on the tether.
+      termination (``"episode_end"``; it was a truncation), as on the tether;
+      ``fault_choices`` added (the default episodes are unchanged).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -343,6 +347,7 @@ class F15FaultEnv(gym.Env):
         altitude_ft: float = 20_000.0,
         airspeed_fps: float = 780.0,
         faults: Sequence | None = None,
+        fault_choices: Sequence[Sequence] | None = None,
         observation: str = "measurement",
         sensors: str | Sequence = "full",
         pitch_command: Sequence = (),
@@ -384,8 +389,21 @@ class F15FaultEnv(gym.Env):
                 SURFACE_NAMES, self.plant.surface_min, self.plant.surface_max, strict=True
             )
         }
-        self.faults = self._checked_faults(
-            DEFAULT_FAULTS if faults is None else faults, suite, surface_limits
+        if fault_choices is None:
+            choices = [DEFAULT_FAULTS if faults is None else faults]
+        elif faults is not None:
+            raise ValueError("give faults or fault_choices, not both")
+        elif isinstance(fault_choices, str | dict) or not isinstance(fault_choices, Sequence):
+            raise TypeError(
+                f"fault_choices must be a sequence of fault lists, got {fault_choices!r}"
+            )
+        elif len(fault_choices) == 0:
+            raise ValueError("fault_choices is empty: give at least one list of faults")
+        else:
+            choices = fault_choices
+        # Each episode's faults are one of these (one entry: always the same ones).
+        self.fault_choices = tuple(
+            self._checked_faults(choice, suite, surface_limits) for choice in choices
         )
         low = np.concatenate([np.full(s.size, _SENSOR_BOUND[s.name][0]) for s in suite])
         high = np.concatenate([np.full(s.size, _SENSOR_BOUND[s.name][1]) for s in suite])
@@ -441,7 +459,9 @@ class F15FaultEnv(gym.Env):
 
     def _begin(self, options):
         options = check_reset_options(options, ("faults",))
-        faults = self.faults
+        faults = self.fault_choices[0]
+        if len(self.fault_choices) > 1:  # one choice draws nothing: its episodes stay as they were
+            faults = self.fault_choices[int(self.np_random.integers(len(self.fault_choices)))]
         if "faults" in options:
             faults = self._checked_faults(
                 options["faults"], self.config["sensors"], self.config["surface_limits"]

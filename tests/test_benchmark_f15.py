@@ -75,8 +75,14 @@ def test_every_kind_runs_on_the_f15_with_its_metrics(every_kind):
         (rhc,) = _records(results, kind="rhc+filter", scenario="hard_over", seed=seed)
         (lqr,) = _records(results, kind="baseline", scenario="hard_over", seed=seed)
         assert lqr["cost_post_fault"] > 5 * rhc["cost_post_fault"] and not lqr["success"]
-    with_filter = [r for r in results if r["record"]["kind"] in ("rhc+filter", "rl+filter")]
-    assert all(r["latency_ms"].min() > 0.5 for r in with_filter)  # a SR-UKF step is in it
+    for kind in ("rhc", "rl"):  # behind the SR-UKF a policy acts on noisy estimates, not the truth
+        for scenario in SHORT:
+            for seed in SEEDS:
+                (truth,) = _records(results, kind=kind, scenario=scenario, seed=seed)
+                (estimates,) = _records(
+                    results, kind=f"{kind}+filter", scenario=scenario, seed=seed
+                )
+                assert estimates["cost"] != truth["cost"]
 
 
 def test_kinds_are_the_controllers_of_the_f15_control_script(every_kind):

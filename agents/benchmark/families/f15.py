@@ -22,7 +22,7 @@ F15_METRICS = {
 
 
 def _f15_scenarios(env_id: str) -> dict[str, Scenario]:
-    """The control scenarios ``"locked"`` and ``"hard_over"`` (:mod:`tether_env.scenarios`)."""
+    """The control scenarios, one per fault of :data:`~tether_env.scenarios.F15_FAULTS`."""
     return {name: scenario(env_id, name) for name in F15_FAULTS}
 
 

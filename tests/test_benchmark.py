@@ -335,3 +335,29 @@ def test_cli_without_ray_says_how_to_install_it(capsys):
             _run_cli(["--backend", "ray"], capsys)
     else:
         pytest.skip("ray is installed")
+
+
+def test_a_run_started_from_another_continues_its_learning_curve_up_to_its_checkpoint(tmp_path):
+    from agents.benchmark.plots import earlier_stage_curve, learning_curve, plot_learning_curves
+
+    def run(name, rows, **metadata):
+        path = tmp_path / name
+        path.mkdir()
+        lines = ["timesteps,wall_s,mean_cost,std_cost,samples"]
+        lines += [f"{t},1.0,{cost},0.0,{5 * t}" for t, cost in rows]
+        (path / "evaluations.csv").write_text("\n".join(lines) + "\n")
+        (path / "metadata.json").write_text(
+            json.dumps({"env_id": RIGID, "wall_s": 60.0, **metadata})
+        )
+        return path
+
+    source = run("first", [(10, 90.0), (20, 50.0), (30, 70.0)])
+    started = {"path": str(source), "agent_timesteps": 20}
+    second = run("second", [(20, 40.0), (30, 20.0)], init_from=started)
+    # Only the source's evaluations up to the checkpoint the run started from.
+    assert earlier_stage_curve(second) == ([50, 100], [90.0, 50.0])
+    assert learning_curve(second) == ([100, 150], [40.0, 20.0])
+    assert earlier_stage_curve(source) is None
+    specs = [bench.PolicySpec("sac", "rl", algo="sac", path=str(second), train_seed=0)]
+    assert plot_learning_curves(specs, {}, tmp_path / "curves.png")
+    assert (tmp_path / "curves.png").stat().st_size > 0

@@ -13,6 +13,7 @@ import numpy as np
 from agents.benchmark.registry import family_of
 from agents.benchmark.report import summary_rows
 from agents.benchmark.spec import PolicySpec
+from agents.training import PROJECT_ROOT
 
 
 def _pyplot():
@@ -121,6 +122,29 @@ REFERENCE_LINES = {"rhc": ("receding horizon", "k", "--"), "baseline": ("baselin
 """Label, colour and line style of each reference cost in :func:`plot_learning_curves`."""
 
 
+def learning_curve(run: str | Path, up_to_timesteps: int | None = None) -> tuple[list, list]:
+    """(environment samples, mean evaluation cost) of each row of the run's
+    ``evaluations.csv``, up to ``up_to_timesteps`` decisions if given."""
+    with open(Path(run) / "evaluations.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    if up_to_timesteps is not None:
+        rows = [r for r in rows if int(r["timesteps"]) <= up_to_timesteps]
+    # Runs trained before samples were counted acted on every sample.
+    return [int(r.get("samples") or r["timesteps"]) for r in rows], [
+        float(r["mean_cost"]) for r in rows
+    ]
+
+
+def earlier_stage_curve(run: str | Path) -> tuple[list, list] | None:
+    """The learning curve of the run that ``run`` started from (``init_from``), up to the
+    checkpoint it started from; None for a run started from scratch (or whose source is not
+    there). Its samples continue into ``run``'s, its episodes are the source's own."""
+    source = json.loads((Path(run) / "metadata.json").read_text()).get("init_from")
+    if source is None or not (PROJECT_ROOT / source["path"] / "evaluations.csv").exists():
+        return None
+    return learning_curve(PROJECT_ROOT / source["path"], source["agent_timesteps"])
+
+
 def plot_learning_curves(
     specs: Sequence[PolicySpec],
     reference_costs: dict[tuple[str, str], dict[str, float]],
@@ -131,22 +155,27 @@ def plot_learning_curves(
     and the baseline law's cost on the same evaluation episodes
     (``reference_costs[env_id, algo][kind]``, kinds ``"rhc"`` and ``"baseline"``) as horizontal
     lines, each run's training wall time in its legend, a dot on the checkpoint a run ships
-    (selected on the tuning seeds). False if no run has a curve."""
+    (selected on the tuning seeds). A run started from another continues that run's curve,
+    drawn faint (:func:`earlier_stage_curve`: scored on the source's evaluation episodes, to
+    which the horizontal lines do not apply). False if no run has a curve."""
     plt = _pyplot()
     curves = defaultdict(list)
     for spec in specs:
         if spec.path is None or not (Path(spec.path) / "evaluations.csv").exists():
             continue
         metadata = json.loads((Path(spec.path) / "metadata.json").read_text())
-        with open(Path(spec.path) / "evaluations.csv") as handle:
-            rows = list(csv.DictReader(handle))
-        # Runs trained before samples were counted acted on every sample.
-        samples = [int(r.get("samples") or r["timesteps"]) for r in rows]
-        cost = [float(r["mean_cost"]) for r in rows]
         key = (metadata["env_id"], spec.algo)
         selected = metadata.get("selected")
         mark = None if selected is None else (selected["samples"], selected["eval_cost"])
-        curves[key].append((spec, samples, cost, float(metadata["wall_s"]), mark))
+        curves[key].append(
+            (
+                spec,
+                learning_curve(spec.path),
+                earlier_stage_curve(spec.path),
+                float(metadata["wall_s"]),
+                mark,
+            )
+        )
     if not curves:
         return False
     env_ids = list(dict.fromkeys(env_id for env_id, _ in curves))
@@ -161,10 +190,12 @@ def plot_learning_curves(
     for row, env_id in enumerate(env_ids):
         for col, algo in enumerate(algos):
             ax = axes[row, col]
-            for spec, samples, cost, wall, mark in curves.get((env_id, algo), []):
-                (line,) = ax.plot(
-                    samples, cost, label=f"seed {spec.train_seed} ({wall / 60:.1f} min)"
-                )
+            earlier_label = "faint: the run it started from (its own episodes)"
+            for spec, curve, earlier, wall, mark in curves.get((env_id, algo), []):
+                (line,) = ax.plot(*curve, label=f"seed {spec.train_seed} ({wall / 60:.1f} min)")
+                if earlier is not None:
+                    ax.plot(*earlier, color=line.get_color(), alpha=0.35, lw=1, label=earlier_label)
+                    earlier_label = None
                 if mark is not None:  # the shipped checkpoint, chosen on the tuning seeds
                     ax.plot(*mark, "o", color=line.get_color(), ms=4)
             for kind, value in reference_costs.get((env_id, algo), {}).items():

@@ -259,9 +259,9 @@ def _model(config: AgentConfig, venv, seed: int, out: Path, source: Path | None)
         model = algorithm.load(
             source / "model.zip", env=venv, device="cpu", custom_objects=custom_objects
         )
-        # A run started from another takes over its replay buffer too (that of the source's
-        # last checkpoint): off-policy updates from a near-empty buffer would undo the source's
-        # policy before the new experience could steer it.
+        # The buffer of the source's last checkpoint (a resumed run's own, or the init_from
+        # run's): off-policy updates from a near-empty buffer would undo the source's policy
+        # before the new experience could steer it.
         if (source / "replay_buffer.pkl").exists():
             model.load_replay_buffer(source / "replay_buffer.pkl")
         elif hasattr(model, "learning_starts"):

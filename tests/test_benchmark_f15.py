@@ -1,5 +1,6 @@
 """The head-to-head benchmark on the F-15: every policy kind, the script's controllers, reports."""
 
+import itertools
 import json
 import math
 
@@ -75,14 +76,11 @@ def test_every_kind_runs_on_the_f15_with_its_metrics(every_kind):
         (rhc,) = _records(results, kind="rhc+filter", scenario="hard_over", seed=seed)
         (lqr,) = _records(results, kind="baseline", scenario="hard_over", seed=seed)
         assert lqr["cost_post_fault"] > 5 * rhc["cost_post_fault"] and not lqr["success"]
-    for kind in ("rhc", "rl"):  # behind the SR-UKF a policy acts on noisy estimates, not the truth
-        for scenario in SHORT:
-            for seed in SEEDS:
-                (truth,) = _records(results, kind=kind, scenario=scenario, seed=seed)
-                (estimates,) = _records(
-                    results, kind=f"{kind}+filter", scenario=scenario, seed=seed
-                )
-                assert estimates["cost"] != truth["cost"]
+    # Behind the SR-UKF a policy acts on noisy estimates, not the truth.
+    for kind, scenario, seed in itertools.product(("rhc", "rl"), SHORT, SEEDS):
+        (truth,) = _records(results, kind=kind, scenario=scenario, seed=seed)
+        (estimates,) = _records(results, kind=f"{kind}+filter", scenario=scenario, seed=seed)
+        assert estimates["cost"] != truth["cost"]
 
 
 def test_kinds_are_the_controllers_of_the_f15_control_script(every_kind):

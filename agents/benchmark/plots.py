@@ -130,9 +130,8 @@ def learning_curve(run: str | Path, up_to_timesteps: int | None = None) -> tuple
     if up_to_timesteps is not None:
         rows = [r for r in rows if int(r["timesteps"]) <= up_to_timesteps]
     # Runs trained before samples were counted acted on every sample.
-    return [int(r.get("samples") or r["timesteps"]) for r in rows], [
-        float(r["mean_cost"]) for r in rows
-    ]
+    samples = [int(r.get("samples") or r["timesteps"]) for r in rows]
+    return samples, [float(r["mean_cost"]) for r in rows]
 
 
 def earlier_stage_curve(run: str | Path) -> tuple[list, list] | None:
